@@ -1,0 +1,227 @@
+"""Typed configuration: dataclasses, YAML files over them, unknown keys rejected.
+
+A config is a tree of dataclasses. ``load_config`` reads a YAML file (or a preset
+name) and applies ``key=value`` overrides with dotted paths, e.g.
+``track.penalty_k=0.06``. Every key must exist in the dataclass: a typo is an
+error that names the key and the file, never a silently ignored setting.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import TdaError
+
+
+@dataclass
+class ModelConfig:
+    """The TCTrack network (temporal AlexNet + AT-Trans) that TDA-Track trains."""
+
+    exemplar_size: int = 127  # template crop side (pixels)
+    instance_size: int = 287  # search crop side (pixels)
+    # output channels of block1, block2, block3, temporalconv1, temporalconv2
+    channels: tuple[int, int, int, int, int] = (96, 256, 384, 384, 256)
+    d_model: int = 192  # transformer width (channels of the similarity feature)
+    nhead: int = 6
+    num_encoder_layers: int = 1
+    num_decoder_layers: int = 2
+    dim_feedforward: int = 384
+    dropout: float = 0.1
+    tif_hidden: int = 32  # bottleneck of the TIF modulation's channel gate
+    head_convs: int = 4  # conv-BN-ReLU blocks in each of the cls and loc towers
+    # Reproduce the official code's two `.view` shuffles (spec §1.2 a/b); needed
+    # by the published weights, wrong for anything trained here.
+    legacy_layout: bool = False
+
+
+@dataclass
+class TrackConfig:
+    """Online tracking hyper-parameters (spec §2)."""
+
+    context_amount: float = 0.5
+    penalty_k: float = 0.0595
+    window_influence: float = 0.43985
+    lr: float = 0.3148
+    w2: float = 1.0  # weight of the 2-way softmax score
+    w3: float = 1.0  # weight of the soft-centre score
+    strict: float = 0.5  # keep the initial crop size once the target covers this fraction of the image
+    min_size: float = 4.0  # smallest box side in pixels (the official code uses 10)
+    # "sigmoid": the soft-centre logit goes through a sigmoid before mixing with the
+    # softmax probability; "legacy": the raw logit is mixed in (official behaviour).
+    score_mode: str = "sigmoid"
+
+    def __post_init__(self):
+        if self.score_mode not in ("sigmoid", "legacy"):
+            raise TdaError(f"track.score_mode must be 'sigmoid' or 'legacy', got {self.score_mode!r}")
+
+
+@dataclass
+class TrackerConfig:
+    """What a checkpoint records: the network and how to track with it."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    track: TrackConfig = field(default_factory=TrackConfig)
+
+
+# ----------------------------------------------------------------------------- generic machinery
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _coerce(value: Any, tp: Any, where: str) -> Any:
+    """Check/convert one YAML value to the dataclass field type."""
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise TdaError(f"{where}: expected a mapping, got {type(value).__name__}")
+        return from_dict(tp, value, where)
+    if origin is tuple or origin is list:
+        if not isinstance(value, (list, tuple)):
+            raise TdaError(f"{where}: expected a list, got {value!r}")
+        args = typing.get_args(tp)
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            if len(args) != len(value):
+                raise TdaError(f"{where}: expected {len(args)} values, got {len(value)}")
+            return tuple(_coerce(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+        inner = args[0] if args else Any
+        seq = [_coerce(v, inner, f"{where}[{i}]") for i, v in enumerate(value)]
+        return tuple(seq) if origin is tuple else seq
+    if origin is typing.Union or str(origin) == "types.UnionType":
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return _coerce(value, a, where)
+            except TdaError as exc:
+                errors.append(str(exc))
+        raise TdaError(errors[0] if errors else f"{where}: bad value {value!r}")
+    if tp is Any:
+        return value
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        raise TdaError(f"{where}: expected true/false, got {value!r}")
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise TdaError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise TdaError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise TdaError(f"{where}: expected a string, got {value!r}")
+        return value
+    if isinstance(tp, type) and not isinstance(value, tp):
+        raise TdaError(f"{where}: expected {_type_name(tp)}, got {value!r}")
+    return value
+
+
+def from_dict(cls: type, data: dict, where: str = "config"):
+    """Build dataclass ``cls`` from ``data``; unknown keys are errors."""
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise TdaError(
+            f"{where}: unknown key {unknown[0]!r} (known: {', '.join(sorted(names))})"
+        )
+    kwargs = {k: _coerce(v, hints[k], f"{where}.{k}") for k, v in data.items()}
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:  # pragma: no cover - defensive
+        raise TdaError(f"{where}: {exc}") from None
+
+
+def to_dict(obj) -> dict:
+    """Plain-Python (YAML/JSON-safe) form of a config dataclass."""
+
+    def conv(v):
+        if dataclasses.is_dataclass(v):
+            return {f.name: conv(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        if isinstance(v, tuple):
+            return [conv(x) for x in v]
+        if isinstance(v, list):
+            return [conv(x) for x in v]
+        return v
+
+    return conv(obj)
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``a.b=value`` → (["a", "b"], value), the value parsed as YAML."""
+    if "=" not in text:
+        raise TdaError(f"override {text!r}: expected key=value")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise TdaError(f"override {text!r}: empty key")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    return key.split("."), value
+
+
+def apply_overrides(data: dict, overrides: list[str]) -> dict:
+    for text in overrides:
+        path, value = parse_override(text)
+        node = data
+        for part in path[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise TdaError(f"override {text!r}: {part!r} is not a section")
+        node[path[-1]] = value
+    return data
+
+
+def read_yaml(path: str | Path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise TdaError(f"config file not found: {path}")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f" line {mark.line + 1}" if mark is not None else ""
+        raise TdaError(f"{path}:{line} invalid YAML") from None
+    if not isinstance(data, dict):
+        raise TdaError(f"{path}: the top level must be a mapping")
+    return data
+
+
+def merge(base: dict, update: dict) -> dict:
+    out = dict(base)
+    for k, v in update.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def load(cls: type, path: str | Path | None = None, overrides: list[str] | None = None,
+         base: dict | None = None):
+    """Load config dataclass ``cls``: defaults ← ``base`` ← YAML file ← overrides."""
+    data: dict = dict(base or {})
+    where = "config"
+    if path is not None:
+        data = merge(data, read_yaml(path))
+        where = str(path)
+    data = apply_overrides(data, list(overrides or []))
+    return from_dict(cls, data, where)

@@ -1,0 +1,1 @@
+"""Sequences in, samples out: benchmark readers, synthetic data, training sets."""

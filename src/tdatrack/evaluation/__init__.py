@@ -1,0 +1,1 @@
+"""One-pass evaluation: run trackers over benchmarks, score, report."""

@@ -1,0 +1,1 @@
+"""The TCTrack network that TDA-Track trains, one module per block."""
