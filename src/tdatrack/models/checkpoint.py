@@ -1,0 +1,171 @@
+"""Checkpoints: the project format, and conversion of the official ones.
+
+A project checkpoint is a plain mapping of tensors and built-in types, saved with
+``torch.save`` (``.pt``/``.pth``) or as safetensors (``.safetensors``); it loads with
+``torch.load(weights_only=True)`` or safetensors, so loading never executes code.
+It records the tracker config (network + tracking hyper-parameters), so a path is
+all a user passes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ..config import ModelConfig, TrackConfig, TrackerConfig, from_dict, to_dict
+from ..errors import TdaError
+
+FORMAT = "tdatrack-checkpoint"
+VERSION = 1
+
+# modules the official network registers but never calls (spec §1.2)
+_OFFICIAL_UNUSED = ("cross_attn.", "norm0.", "multihead_attn2.", "decoder.layers.{}.norm3.")
+
+
+def atomic_write(path: Path, write) -> None:
+    """Write through a temp file in the same folder, then rename: never a half file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save_checkpoint(path: str | Path, state_dict: dict[str, torch.Tensor], config: TrackerConfig,
+                    meta: dict[str, Any] | None = None) -> Path:
+    path = Path(path)
+    tensors = {k: v.detach().cpu().contiguous() for k, v in state_dict.items()}
+    info = {"format": FORMAT, "version": VERSION, "config": to_dict(config), "meta": dict(meta or {})}
+    if path.suffix == ".safetensors":
+        from safetensors.torch import save_file
+
+        atomic_write(path, lambda tmp: save_file(tensors, tmp, metadata={"tdatrack": json.dumps(info)}))
+    else:
+        atomic_write(path, lambda tmp: torch.save({**info, "state_dict": tensors}, tmp))
+    return path
+
+
+def _read_raw(path: Path) -> dict:
+    if not path.is_file():
+        raise TdaError(f"checkpoint not found: {path}")
+    if path.suffix == ".safetensors":
+        from safetensors import safe_open
+
+        try:
+            with safe_open(str(path), framework="pt") as f:
+                meta = f.metadata() or {}
+                tensors = {k: f.get_tensor(k) for k in f.keys()}
+        except Exception as exc:  # safetensors raises its own error types
+            raise TdaError(f"cannot read checkpoint {path}: {exc}") from None
+        if "tdatrack" in meta:
+            info = json.loads(meta["tdatrack"])
+            return {**info, "state_dict": tensors}
+        return tensors
+    try:
+        return torch.load(str(path), map_location="cpu", weights_only=True)
+    except Exception as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        if "weights_only" in msg or "Unsupported global" in msg or "WeightsUnpickler" in msg:
+            raise TdaError(f"cannot read checkpoint {path}: it contains Python objects, "
+                           "which tdatrack refuses to unpickle (only tensors and plain data load)") from None
+        raise TdaError(f"cannot read checkpoint {path}: truncated or not a checkpoint ({msg[:120]})") from None
+
+
+def load_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], TrackerConfig, dict]:
+    """(state_dict, config, meta) of a project checkpoint."""
+    path = Path(path)
+    raw = _read_raw(path)
+    if not isinstance(raw, dict) or raw.get("format") != FORMAT:
+        raise TdaError(f"{path} is not a tdatrack checkpoint; convert an official TDA-Track/TCTrack "
+                       f"checkpoint first: tdatrack convert {path} OUT.pt")
+    if int(raw.get("version", 0)) > VERSION:
+        raise TdaError(f"{path}: checkpoint version {raw.get('version')} is newer than this tdatrack supports")
+    config = from_dict(TrackerConfig, raw.get("config", {}), f"{path} config")
+    return raw["state_dict"], config, raw.get("meta", {})
+
+
+def build_model(state_dict: dict[str, torch.Tensor], config: TrackerConfig, source: str = "checkpoint"):
+    """The network for ``config`` with ``state_dict`` loaded strictly, shapes checked."""
+    from .network import TCTrackNet
+
+    model = TCTrackNet(config.model)
+    check_state_dict(model.state_dict(), state_dict, source)
+    model.load_state_dict(state_dict, strict=True)
+    return model
+
+
+def check_state_dict(expected: dict, got: dict, source: str) -> None:
+    missing = [k for k in expected if k not in got]
+    unexpected = [k for k in got if k not in expected]
+    if missing or unexpected:
+        parts = []
+        if missing:
+            parts.append(f"{len(missing)} missing keys (e.g. {missing[0]})")
+        if unexpected:
+            parts.append(f"{len(unexpected)} unexpected keys (e.g. {unexpected[0]})")
+        raise TdaError(f"{source}: weights do not match the TDA-Track network of its config: " + ", ".join(parts))
+    for k, v in expected.items():
+        if tuple(got[k].shape) != tuple(v.shape):
+            raise TdaError(f"{source}: {k} has shape {tuple(got[k].shape)}, the network expects {tuple(v.shape)}")
+
+
+# ----------------------------------------------------------------------------- official checkpoints
+
+def _is_unused_official(key: str) -> bool:
+    if ".cross_attn." in key or ".norm0." in key or ".multihead_attn2." in key:
+        return True
+    if ".decoder.layers." in key and ".norm3." in key:
+        return True
+    return key.startswith("align.") or ".align." in key  # optional align modules (built off by TDA)
+
+
+def convert_official_state_dict(raw: Any, source: str = "checkpoint") -> dict[str, torch.Tensor]:
+    """Official TDA-Track / TCTrack weights → this project's parameter layout."""
+    if isinstance(raw, dict) and "state_dict" in raw and isinstance(raw["state_dict"], dict):
+        raw = raw["state_dict"]
+    if not isinstance(raw, dict) or not all(isinstance(v, torch.Tensor) for v in raw.values()):
+        raise TdaError(f"{source}: not a state_dict (expected a mapping of names to tensors)")
+    out: dict[str, torch.Tensor] = {}
+    for key, value in raw.items():
+        if key.startswith("module."):
+            key = key[len("module."):]
+        if _is_unused_official(key):
+            continue
+        if key.endswith(("temporalconv1.weight", "temporalconv2.weight")) and value.dim() == 6:
+            value = value.reshape(value.shape[2:])  # (1, 1, Cout, Cin, k, k) → (Cout, Cin, k, k)
+        elif key.endswith(("temporalconv1.bias", "temporalconv2.bias")) and value.dim() == 3:
+            value = value.reshape(-1)
+        out[key] = value
+    return out
+
+
+def official_config(**track_overrides) -> TrackerConfig:
+    """Config for official weights: the legacy behaviours those weights were tuned with."""
+    track = TrackConfig(score_mode="legacy", min_size=10.0, **track_overrides)
+    return TrackerConfig(model=ModelConfig(legacy_layout=True), track=track)
+
+
+def convert_official(src: str | Path, dst: str | Path, meta: dict | None = None) -> Path:
+    src = Path(src)
+    raw = _read_raw(src)
+    if isinstance(raw, dict) and raw.get("format") == FORMAT:
+        raise TdaError(f"{src} is already a tdatrack checkpoint")
+    state = convert_official_state_dict(raw, str(src))
+    config = official_config()
+    from .network import TCTrackNet
+
+    check_state_dict(TCTrackNet(config.model).state_dict(), state, str(src))
+    info = {"converted_from": src.name, "source": "official TDA-Track/TCTrack weights"}
+    info.update(meta or {})
+    return save_checkpoint(dst, state, config, info)

@@ -1,0 +1,190 @@
+"""The whole TCTrack network: temporal AlexNet → depth-wise correlation →
+temporal transformer with recurrent memory → classification / soft-centre /
+regression heads on the output grid.
+
+Two entry points share every line of maths:
+
+* ``forward_clip(template, frames)`` runs a clip ``(B, L, 3, H, W)`` at once (training):
+  memory M_0 from frame 0 through ``conv1``, then M_t = Encoder(F_t, M_{t-1}) for every
+  frame, heads on the last frame (or on all).
+* ``init_state(zf, x0)`` + ``step(state, x)`` run one frame at a time (tracking), the
+  temporal state (descriptor windows of both temporal convs, memory M) carried
+  explicitly, so it can also be an ONNX graph input/output.
+
+``init_state(frames[0])`` followed by ``step`` over frames[0..L-1] equals the clip
+forward over the same frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from ..config import ModelConfig
+from ..geometry import Geometry
+from .backbone import TemporalAlexNet
+from .transformer import TemporalTransformer
+
+
+def xcorr_depthwise(x: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
+    """Depth-wise cross-correlation of search features ``x`` with template features ``kernel``."""
+    b, c = kernel.shape[:2]
+    out = F.conv2d(x.reshape(1, b * c, *x.shape[2:]), kernel.reshape(b * c, 1, *kernel.shape[2:]), groups=b * c)
+    return out.reshape(b, c, *out.shape[2:])
+
+
+def _tower(dim: int, n: int) -> list[nn.Module]:
+    layers: list[nn.Module] = []
+    for _ in range(n):
+        layers += [nn.Conv2d(dim, dim, 3, padding=1), nn.BatchNorm2d(dim), nn.ReLU(inplace=True)]
+    return layers
+
+
+class Grader(nn.Module):
+    """Correlation adapters, the temporal transformer and the heads (official name: grader)."""
+
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        cin, d = cfg.channels[-1], cfg.d_model
+        # conv1 builds the initial memory, conv2 the per-frame similarity feature F_t
+        self.conv1 = nn.Sequential(nn.Conv2d(cin, d, 3, stride=2, padding=1, bias=False), nn.BatchNorm2d(d), nn.ReLU(inplace=True))
+        self.conv2 = nn.Sequential(nn.Conv2d(cin, d, 3, stride=2, padding=1, bias=False), nn.BatchNorm2d(d), nn.ReLU(inplace=True))
+        self.convloc = nn.Sequential(*_tower(d, cfg.head_convs), nn.Conv2d(d, 4, 3, padding=1))
+        self.convcls = nn.Sequential(*_tower(d, cfg.head_convs))
+        self.cls1 = nn.Conv2d(d, 2, 3, padding=1)  # 2-way foreground/background
+        self.cls2 = nn.Conv2d(d, 1, 3, padding=1)  # soft-centre logit
+        self.transformer = TemporalTransformer(
+            d, cfg.nhead, cfg.num_encoder_layers, cfg.num_decoder_layers, cfg.dim_feedforward,
+            cfg.dropout, cfg.tif_hidden, cfg.legacy_layout,
+        )
+        for m in [self.conv1, self.conv2, self.convloc, self.convcls, self.cls1, self.cls2]:
+            for layer in m.modules():
+                if isinstance(layer, nn.Conv2d):
+                    nn.init.normal_(layer.weight, std=0.01)
+
+    def heads(self, tokens: torch.Tensor, hw: tuple[int, int]) -> dict[str, torch.Tensor]:
+        b, s, c = tokens.shape
+        res = tokens.transpose(1, 2).reshape(b, c, *hw)
+        feat = self.convcls(res)
+        return {"cls": self.cls1(feat), "cen": self.cls2(feat), "loc": self.convloc(res)}
+
+
+def set_exact_numerics(model: nn.Module, exact: bool = True) -> nn.Module:
+    """Follow the official code's floating-point op order (per-frame kernels, the
+    explicit multi-head-attention math): outputs bit-identical to the official
+    tracker at the same thread count, at some cost in speed. The maths is the same
+    either way; only rounding differs (about 1e-6 relative)."""
+    from .backbone import TemporalAdaptiveConv
+    from .transformer import Attention
+
+    for m in model.modules():
+        if isinstance(m, TemporalAdaptiveConv):
+            m.per_frame_kernel = exact
+        elif isinstance(m, Attention):
+            m.math = exact
+    return model
+
+
+@dataclass
+class TrackState:
+    """Everything a tracking step carries to the next frame."""
+
+    zf: torch.Tensor  # template features (B, C, t, t)
+    window1: torch.Tensor  # descriptor window of temporalconv1 (B, 3, C3)
+    window2: torch.Tensor  # descriptor window of temporalconv2 (B, 3, C4)
+    memory: torch.Tensor  # temporal context as the next encoder query sees it (B, S, d)
+
+    def tensors(self) -> tuple[torch.Tensor, ...]:
+        return (self.zf, self.window1, self.window2, self.memory)
+
+
+class TCTrackNet(nn.Module):
+    def __init__(self, cfg: ModelConfig | None = None):
+        super().__init__()
+        self.cfg = cfg = cfg or ModelConfig()
+        self.geometry = Geometry.from_config(cfg)
+        self.backbone = TemporalAlexNet(tuple(cfg.channels))
+        self.grader = Grader(cfg)
+        # the official code never trains block1/block2
+        for p in list(self.backbone.block1.parameters()) + list(self.backbone.block2.parameters()):
+            p.requires_grad_(False)
+
+    @property
+    def hw(self) -> tuple[int, int]:
+        s = self.geometry.score_size
+        return (s, s)
+
+    # ------------------------------------------------------------------ pieces
+    def template_features(self, z: torch.Tensor) -> torch.Tensor:
+        """Template crop (B, 3, Z, Z) → features (B, C, t, t); its temporal windows are discarded."""
+        f, _ = self.backbone(z.unsqueeze(1))
+        return f[:, 0]
+
+    def similarity(self, xf: torch.Tensor, zf: torch.Tensor) -> torch.Tensor:
+        """F_t as tokens (B, S, d)."""
+        return self.grader.conv2(xcorr_depthwise(xf, zf)).flatten(2).transpose(1, 2)
+
+    def initial_memory(self, xf: torch.Tensor, zf: torch.Tensor) -> torch.Tensor:
+        return self.grader.conv1(xcorr_depthwise(xf, zf)).flatten(2).transpose(1, 2)
+
+    def _handover(self, memory: torch.Tensor) -> torch.Tensor:
+        """Memory as the next tracking step's encoder sees it.
+
+        With ``legacy_layout`` the official tracker re-reads the (S, B, C) encoder output
+        as (B, C, S) (spec §1.2 b); training never did this.
+        """
+        if not self.cfg.legacy_layout:
+            return memory
+        b, s, c = memory.shape
+        return memory.transpose(0, 1).contiguous().view(b, c, s).transpose(1, 2)
+
+    # ------------------------------------------------------------------ tracking
+    def init_state(self, zf: torch.Tensor, x0: torch.Tensor) -> TrackState:
+        """State after the first search crop ``x0`` (B, 3, X, X)."""
+        xf, (w1, w2) = self.backbone(x0.unsqueeze(1))
+        return TrackState(zf, w1, w2, self.initial_memory(xf[:, 0], zf))
+
+    def step(self, state: TrackState, x: torch.Tensor) -> tuple[dict[str, torch.Tensor], TrackState]:
+        """One search crop (B, 3, X, X) → raw head maps and the next state."""
+        xf, (w1, w2) = self.backbone(x.unsqueeze(1), (state.window1, state.window2))
+        src = self.similarity(xf[:, 0], state.zf)
+        memory = self.grader.transformer.encode(src, state.memory, self.hw)
+        out = self.grader.heads(self.grader.transformer.decode(src, memory), self.hw)
+        out["memory"] = memory
+        return out, TrackState(state.zf, w1, w2, self._handover(memory))
+
+    # ------------------------------------------------------------------ training
+    def forward_clip(self, template: torch.Tensor, frames: torch.Tensor, decode_all: bool = False) -> dict[str, torch.Tensor]:
+        """Template (B, 3, Z, Z) and search frames (B, L, 3, X, X), oldest first.
+
+        Returns the head maps of the last frame (``(B, L, ...)`` for every frame when
+        ``decode_all``), ``memory`` M_1..M_L (B, L, d, S, S) and the similarity features
+        ``similarity`` F_1..F_L (B, L, d, S, S) that domain alignment uses.
+        """
+        b, l = frames.shape[:2]
+        zf = self.template_features(template)
+        xf, _ = self.backbone(frames)
+        memory = self.initial_memory(xf[:, 0], zf)
+        mems, sims, outs = [], [], []
+        for t in range(l):
+            src = self.similarity(xf[:, t], zf)
+            memory = self.grader.transformer.encode(src, memory, self.hw)
+            mems.append(memory)
+            sims.append(src)
+            if decode_all or t == l - 1:
+                outs.append(self.grader.heads(self.grader.transformer.decode(src, memory), self.hw))
+        s, d = self.hw, self.cfg.d_model
+
+        def maps(tokens):
+            return torch.stack([m.transpose(1, 2).reshape(b, d, *s) for m in tokens], dim=1)
+
+        if decode_all:
+            result = {k: torch.stack([o[k] for o in outs], dim=1) for k in outs[0]}
+        else:
+            result = dict(outs[-1])
+        result["memory"] = maps(mems)
+        result["similarity"] = maps(sims)
+        return result

@@ -1,0 +1,202 @@
+"""The online tracker: crop → network step → post-processing → box (spec §2).
+
+``Tracker.init(image, (x, y, w, h))`` / ``Tracker.track(image) -> (box, score)``,
+the same API as the OpenCV peers in :mod:`tdatrack.tracking.peers`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..config import TrackConfig, TrackerConfig
+from ..errors import TdaError
+from ..geometry import Geometry, decode_loc
+from .crop import context_size, get_subwindow
+
+
+def _validate_image(image: np.ndarray) -> np.ndarray:
+    if not isinstance(image, np.ndarray) or image.ndim not in (2, 3) or image.size == 0:
+        raise TdaError("image must be a non-empty HxW or HxWx3 uint8 array")
+    if image.ndim == 2:
+        image = np.repeat(image[:, :, None], 3, axis=2)
+    if image.shape[2] == 4:
+        image = image[:, :, :3]
+    if image.dtype != np.uint8:
+        image = np.clip(image, 0, 255).astype(np.uint8)
+    return image
+
+
+def validate_box(box, image_shape, what: str = "init box") -> tuple[float, float, float, float]:
+    try:
+        x, y, w, h = (float(v) for v in box)
+    except (TypeError, ValueError):
+        raise TdaError(f"{what} must be four numbers x,y,w,h, got {box!r}") from None
+    if not all(math.isfinite(v) for v in (x, y, w, h)):
+        raise TdaError(f"{what} {box!r} has non-finite values")
+    if w <= 0 or h <= 0:
+        raise TdaError(f"{what} {x:g},{y:g},{w:g},{h:g} has non-positive size")
+    ih, iw = image_shape[:2]
+    if x >= iw or y >= ih or x + w <= 0 or y + h <= 0:
+        raise TdaError(f"{what} {x:g},{y:g},{w:g},{h:g} lies outside the {iw}x{ih} image")
+    return x, y, w, h
+
+
+class Tracker:
+    """TDA-Track / TCTrack online tracker around a :class:`TCTrackNet`."""
+
+    def __init__(self, model, config: TrackConfig | None = None, device: str | torch.device | None = None,
+                 fast: bool = True, exact: bool = False):
+        """``fast``: the fused channels-last engine (default). ``exact``: the official
+        op order, bit-identical to the official tracker (implies ``fast=False``)."""
+        self.device = torch.device(device) if device is not None else next(model.parameters()).device
+        self.model = model.to(self.device).eval()
+        self.config = config or TrackConfig()
+        self.geometry: Geometry = model.geometry
+        self.window = self.geometry.hanning().reshape(-1)
+        self.engine = None
+        if exact:
+            from ..models.network import set_exact_numerics
+
+            set_exact_numerics(self.model, True)
+            fast = False
+        if fast:
+            from .engine import FastStep
+
+            self.engine = FastStep(self.model)
+        self.state = None
+        self.last: dict = {}
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_checkpoint(cls, checkpoint: str | Path | None = None, device: str | None = None, fast: bool = True,
+                        exact: bool = False, **track_overrides) -> "Tracker":
+        """Load a project checkpoint (a path or the name of a shipped model).
+
+        ``track_overrides`` replace tracking hyper-parameters, e.g. ``penalty_k=0.06``.
+        """
+        from ..models.checkpoint import build_model, load_checkpoint
+        from ..models.zoo import resolve_checkpoint
+
+        path = resolve_checkpoint(checkpoint)
+        state, cfg, _ = load_checkpoint(path)
+        model = build_model(state, cfg, str(path))
+        track = cfg.track
+        if track_overrides:
+            names = {f.name for f in dataclasses.fields(TrackConfig)}
+            bad = sorted(set(track_overrides) - names)
+            if bad:
+                raise TdaError(f"unknown tracking parameter {bad[0]!r} (known: {', '.join(sorted(names))})")
+            track = dataclasses.replace(track, **track_overrides)
+        device = resolve_device(device)
+        return cls(model, track, device=device, fast=fast, exact=exact)
+
+    # ------------------------------------------------------------------ helpers
+    def _to_tensor(self, crop: np.ndarray) -> torch.Tensor:
+        t = torch.from_numpy(crop).to(self.device).permute(2, 0, 1).unsqueeze(0)
+        return t.float()
+
+    def _search_size(self, image_shape) -> float:
+        c = self.config
+        s_z = context_size(self.size[0], self.size[1], c.context_amount)
+        if self.size[0] * self.size[1] > c.strict * image_shape[0] * image_shape[1]:
+            s_z = self.s_z0
+        return s_z
+
+    # ------------------------------------------------------------------ API
+    @torch.inference_mode()
+    def init(self, image: np.ndarray, box) -> None:
+        image = _validate_image(image)
+        x, y, w, h = validate_box(box, image.shape)
+        geo = self.geometry
+        self.center = np.array([x + w / 2, y + h / 2], dtype=np.float64)
+        self.size = np.array([w, h], dtype=np.float64)
+        self.s_z0 = round(context_size(w, h, self.config.context_amount))
+        self.pad = image.mean(axis=(0, 1))
+        z = get_subwindow(image, self.center, geo.exemplar_size, self.s_z0, self.pad)
+        s_x = self.s_z0 * geo.instance_size / geo.exemplar_size
+        x0 = get_subwindow(image, self.center, geo.instance_size, round(s_x), self.pad)
+        zt, xt = self._to_tensor(z), self._to_tensor(x0)
+        if self.engine is not None:
+            self.state = self.engine.init(zt, xt)
+        else:
+            self.state = self.model.init_state(self.model.template_features(zt), xt)
+        self.image_shape = image.shape
+
+    @torch.inference_mode()
+    def track(self, image: np.ndarray) -> tuple[tuple[float, float, float, float], float]:
+        if self.state is None:
+            raise TdaError("Tracker.track called before Tracker.init")
+        image = _validate_image(image)
+        c, geo = self.config, self.geometry
+        s_z = self._search_size(image.shape)
+        scale_z = geo.exemplar_size / s_z
+        s_x = s_z * geo.instance_size / geo.exemplar_size
+        crop = get_subwindow(image, self.center, geo.instance_size, round(s_x), self.pad)
+        xt = self._to_tensor(crop)
+        if self.engine is not None:
+            out, self.state = self.engine.step(self.state, xt)
+        else:
+            out, self.state = self.model.step(self.state, xt)
+        cls = out["cls"][0].float().cpu().numpy()
+        cen = out["cen"][0].float().cpu().numpy().reshape(-1)
+        loc = out["loc"][0].float().cpu().numpy()
+        self.last = {"cls": cls, "cen": cen.reshape(1, *cls.shape[1:]), "loc": loc, "crop": crop}
+        box, score = self._postprocess(cls, cen, loc, scale_z, image.shape)
+        return box, score
+
+    def _postprocess(self, cls, cen, loc, scale_z, image_shape):
+        c = self.config
+        pred = decode_loc(loc, self.geometry).T  # (4, S*S): dx, dy, w, h in crop pixels
+        logits = cls.reshape(2, -1)
+        e = np.exp(logits - logits.max(axis=0, keepdims=True))
+        fg = e[1] / e.sum(axis=0)
+        if c.score_mode == "legacy":
+            soft = cen  # the official code mixes the raw logit in
+        else:
+            soft = 1.0 / (1.0 + np.exp(-cen))
+        score = (fg * c.w2 + soft * c.w3) / 2
+
+        def change(r):
+            return np.maximum(r, 1.0 / (r + 1e-5))
+
+        def sz(w, h):
+            pad = (w + h) * 0.5
+            return np.sqrt((w + pad) * (h + pad))
+
+        s_c = change(sz(pred[2], pred[3]) / sz(self.size[0] * scale_z, self.size[1] * scale_z))
+        r_c = change((self.size[0] / (self.size[1] + 1e-5)) / (pred[2] / (pred[3] + 1e-5)))
+        penalty = np.exp(-(r_c * s_c - 1) * c.penalty_k)
+        pscore = penalty * score * (1 - c.window_influence) + self.window * c.window_influence
+        best = int(np.argmax(pscore))
+        bbox = pred[:, best] / scale_z
+        lr = penalty[best] * score[best] * c.lr
+        if c.score_mode != "legacy":
+            lr = float(np.clip(lr, 0.0, 1.0))
+        cx = bbox[0] + self.center[0]
+        cy = bbox[1] + self.center[1]
+        width = self.size[0] * (1 - lr) + bbox[2] * lr
+        height = self.size[1] * (1 - lr) + bbox[3] * lr
+        ih, iw = image_shape[:2]
+        cx = max(0.0, min(cx, iw))
+        cy = max(0.0, min(cy, ih))
+        width = max(c.min_size, min(width, iw))
+        height = max(c.min_size, min(height, ih))
+        self.center = np.array([cx, cy])
+        self.size = np.array([width, height])
+        self.last["best"] = best
+        return (float(cx - width / 2), float(cy - height / 2), float(width), float(height)), float(score[best])
+
+
+def resolve_device(device: str | None) -> str:
+    if device in (None, "", "auto"):
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if str(device).startswith("cuda") and not torch.cuda.is_available():
+        raise TdaError(f"--device {device}: CUDA is not available on this machine")
+    if str(device) not in ("cpu",) and not str(device).startswith("cuda"):
+        raise TdaError(f"--device must be cpu or cuda[:N], got {device!r}")
+    return str(device)

@@ -1,0 +1,118 @@
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from helpers import random_net, tiny_config
+from tdatrack.cli import main
+from tdatrack.config import TrackConfig, TrackerConfig
+from tdatrack.models.checkpoint import save_checkpoint
+
+
+@pytest.fixture(scope="module")
+def ckpt(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ck")
+    cfg = TrackerConfig(model=tiny_config(), track=TrackConfig())
+    return save_checkpoint(d / "tiny.pt", random_net(cfg.model).state_dict(), cfg)
+
+
+@pytest.fixture(scope="module")
+def frames(tmp_path_factory):
+    d = tmp_path_factory.mktemp("frames")
+    rng = np.random.default_rng(0)
+    for i in range(6):
+        img = rng.integers(0, 40, (90, 120, 3), dtype=np.uint8)
+        cv2.rectangle(img, (40 + i, 30), (60 + i, 50), (200, 200, 200), -1)
+        cv2.imwrite(str(d / f"{i + 1:06d}.jpg"), img)
+    return d
+
+
+def test_track_frames_writes_one_line_per_frame(ckpt, frames, tmp_path, capsys):
+    out = tmp_path / "boxes.txt"
+    vid = tmp_path / "vis.mp4"
+    code = main(["track", "--checkpoint", str(ckpt), "--frames", str(frames), "--init", "40,30,21,21",
+                 "--out", str(out), "--save-video", str(vid), "--device", "cpu"])
+    assert code == 0
+    lines = out.read_text().splitlines()
+    assert len(lines) == 6
+    assert [float(v) for v in lines[0].split(",")] == [40, 30, 21, 21]
+    assert "FPS" in capsys.readouterr().out
+    cap = cv2.VideoCapture(str(vid))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 6
+
+
+def test_track_a_video_file(ckpt, frames, tmp_path):
+    video = tmp_path / "clip.avi"
+    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10, (120, 90))
+    for p in sorted(frames.iterdir()):
+        w.write(cv2.imread(str(p)))
+    w.release()
+    out = tmp_path / "b.txt"
+    assert main(["track", "--checkpoint", str(ckpt), "--video", str(video), "--init", "40,30,21,21",
+                 "--out", str(out), "--max-frames", "4"]) == 0
+    assert len(out.read_text().splitlines()) == 4
+
+
+def _err(args, capsys):
+    code = main(args)
+    err = capsys.readouterr().err.strip()
+    return code, err
+
+
+@pytest.mark.parametrize("case", ["missing_video", "missing_frames", "empty_frames", "unreadable", "outside",
+                                  "nonpositive", "badbox", "truncated", "other_arch", "unknown_set", "nocheckpoint"])
+def test_bad_input_is_one_line_and_exit_2(case, ckpt, frames, tmp_path, capsys):
+    base = ["track", "--checkpoint", str(ckpt), "--init", "40,30,21,21"]
+    if case == "missing_video":
+        args = base + ["--video", str(tmp_path / "nope.mp4")]
+    elif case == "missing_frames":
+        args = base + ["--frames", str(tmp_path / "nope")]
+    elif case == "empty_frames":
+        (tmp_path / "empty").mkdir()
+        args = base + ["--frames", str(tmp_path / "empty")]
+    elif case == "unreadable":
+        d = tmp_path / "bad"
+        d.mkdir()
+        (d / "000001.jpg").write_bytes(b"not a jpeg")
+        args = base + ["--frames", str(d)]
+    elif case == "outside":
+        args = ["track", "--checkpoint", str(ckpt), "--frames", str(frames), "--init", "500,500,10,10"]
+    elif case == "nonpositive":
+        args = ["track", "--checkpoint", str(ckpt), "--frames", str(frames), "--init", "10,10,0,10"]
+    elif case == "badbox":
+        args = ["track", "--checkpoint", str(ckpt), "--frames", str(frames), "--init", "10,10,5"]
+    elif case == "truncated":
+        cut = tmp_path / "cut.pt"
+        cut.write_bytes(ckpt.read_bytes()[:1000])
+        args = ["track", "--checkpoint", str(cut), "--frames", str(frames), "--init", "40,30,21,21"]
+    elif case == "other_arch":
+        import torch
+
+        other = tmp_path / "other.pt"
+        torch.save({"fc.weight": torch.zeros(3, 3)}, other)
+        args = ["track", "--checkpoint", str(other), "--frames", str(frames), "--init", "40,30,21,21"]
+    elif case == "unknown_set":
+        args = base + ["--frames", str(frames), "--set", "penalty=1"]
+    else:
+        args = ["track", "--checkpoint", str(tmp_path / "missing.pt"), "--frames", str(frames), "--init", "1,1,5,5"]
+    code, err = _err(args, capsys)
+    assert code == 2
+    assert err.startswith("error:") and len(err.splitlines()) == 1, err
+    assert "Traceback" not in err
+
+
+def test_unknown_config_key_via_the_console_script(tmp_path):
+    bad = tmp_path / "c.yaml"
+    bad.write_text("model:\n  exemplar_size: 127\n  wingspan: 3\n")
+    from tdatrack.config import TrackerConfig, load
+    from tdatrack.errors import TdaError
+
+    with pytest.raises(TdaError, match="wingspan"):
+        load(TrackerConfig, bad)
+
+
+def test_console_entry_point_runs():
+    r = subprocess.run([sys.executable, "-m", "tdatrack", "track", "--frames", "x"], capture_output=True, text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr and r.stderr.startswith("error:")

@@ -1,0 +1,151 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from helpers import random_net, tiny_config
+from tdatrack.config import ModelConfig, TrackConfig
+from tdatrack.errors import TdaError
+from tdatrack.geometry import Geometry, decode_loc
+from tdatrack.tracking.crop import context_size, crop_window, get_subwindow
+from tdatrack.tracking.tracker import Tracker
+
+
+def test_context_size_formula():
+    w, h = 40.0, 20.0
+    p = 0.5 * (w + h)
+    assert context_size(w, h) == pytest.approx(math.sqrt((w + p) * (h + p)))
+
+
+def test_crop_inside_the_image_is_a_plain_slice():
+    img = np.random.default_rng(0).integers(0, 255, (100, 120, 3), dtype=np.uint8)
+    crop = get_subwindow(img, (60.0, 50.0), 21, 21, np.zeros(3))
+    x0, y0 = crop_window((60.0, 50.0), 21)
+    assert (x0, y0) == (49, 39)  # floor(60 - 11 + 0.5)
+    assert np.array_equal(crop, img[39:60, 49:70])
+
+
+def test_crop_pads_with_the_truncated_mean_at_the_border():
+    img = np.full((50, 60, 3), 200, dtype=np.uint8)
+    pad = np.array([10.7, 20.2, 30.9])
+    crop = get_subwindow(img, (2.0, 3.0), 11, 11, pad)
+    # window x in [-4, 6], y in [-3, 7]
+    assert np.array_equal(crop[0, 0], [10, 20, 30])
+    assert np.array_equal(crop[3, 4], [200, 200, 200])  # pixel (0, 0)
+    assert np.array_equal(crop[2, 4], [10, 20, 30])
+    assert np.array_equal(crop[3, 3], [10, 20, 30])
+    # entirely outside the image: all padding
+    out = get_subwindow(img, (-100.0, -100.0), 9, 9, pad)
+    assert (out == [10, 20, 30]).all()
+
+
+def test_crop_resizes_to_the_model_size():
+    img = np.random.default_rng(1).integers(0, 255, (200, 200, 3), dtype=np.uint8)
+    crop = get_subwindow(img, (100.0, 100.0), 32, 64, img.mean((0, 1)))
+    assert crop.shape == (32, 32, 3)
+
+
+def test_box_decoding():
+    geo = Geometry.from_config(ModelConfig())
+    v = np.zeros((4, 11, 11))
+    # at cell (i=5, j=7): l=r=t=b = 20 crop px → centre at the cell, size 40
+    d = np.tanh(20 / geo.scale)
+    v[:, 5, 7] = d
+    # a saturated value is clipped to 0.99 before atanh
+    v[:, 0, 0] = [2.0, -3.0, 1.0, -1.0]
+    boxes = decode_loc(v, geo)
+    b = boxes[5 * 11 + 7]
+    assert b[0] == pytest.approx(63 + 16 * 7 - 143)
+    assert b[1] == pytest.approx(0.0)
+    assert b[2] == pytest.approx(40.0) and b[3] == pytest.approx(40.0)
+    c = boxes[0]
+    big = np.arctanh(0.99) * geo.scale
+    assert c[2] == pytest.approx(1.0)  # l + r = 0 → floored at 1 px
+    assert c[0] == pytest.approx(63 - 143 - big + 0.0 / 2)
+
+
+def _tracker(score_mode="sigmoid", **kw):
+    net = random_net(tiny_config())
+    return Tracker(net, TrackConfig(score_mode=score_mode, **kw), device="cpu", fast=False)
+
+
+def test_penalty_and_window_pick_the_expected_cell():
+    trk = _tracker(window_influence=0.0, penalty_k=0.0, lr=1.0)
+    s = trk.geometry.score_size
+    trk.center = np.array([100.0, 100.0])
+    trk.size = np.array([40.0, 40.0])
+    scale_z = 1.0
+    cls = np.zeros((2, s, s))
+    cls[1, 1, 3] = 10.0  # confident foreground at (1, 3)
+    cen = np.zeros(s * s)
+    loc = np.full((4, s, s), np.tanh(20 / trk.geometry.scale))
+    box, score = trk._postprocess(cls, cen, loc, scale_z, (400, 400, 3))
+    assert trk.last["best"] == 1 * s + 3
+    gx, gy = trk.geometry.grid()
+    c = trk.geometry.instance_size // 2
+    assert box[0] + box[2] / 2 == pytest.approx(100 + gx[1, 3] - c)
+    assert box[1] + box[3] / 2 == pytest.approx(100 + gy[1, 3] - c)
+    # lr = penalty * score: with score (1 + 0.5)/2 the size moves towards 40 from 40
+    assert box[2] == pytest.approx(40.0)
+    # full window influence: the centre cell wins whatever the scores
+    trk2 = _tracker(window_influence=1.0)
+    trk2.center, trk2.size = np.array([100.0, 100.0]), np.array([40.0, 40.0])
+    trk2._postprocess(cls, cen, loc, scale_z, (400, 400, 3))
+    assert trk2.last["best"] == (s // 2) * s + s // 2
+
+
+def test_scale_penalty_prefers_the_unchanged_size():
+    trk = _tracker(window_influence=0.0, penalty_k=5.0)
+    s = trk.geometry.score_size
+    trk.center, trk.size = np.array([100.0, 100.0]), np.array([40.0, 40.0])
+    cls = np.zeros((2, s, s))
+    cen = np.zeros(s * s)
+    loc = np.full((4, s, s), np.tanh(20 / trk.geometry.scale))  # size 40 everywhere
+    loc[:, 0, 0] = np.tanh(60 / trk.geometry.scale)  # size 120 at cell 0
+    cls[1, 0, 0] = 0.3  # slightly more confident, but a 3x scale change
+    trk._postprocess(cls, cen, loc, 1.0, (400, 400, 3))
+    assert trk.last["best"] != 0
+
+
+def test_legacy_score_mixes_the_raw_logit_and_keeps_10px():
+    trk = _tracker("legacy", min_size=10.0, window_influence=0.0)
+    s = trk.geometry.score_size
+    trk.center, trk.size = np.array([50.0, 50.0]), np.array([12.0, 12.0])
+    cls = np.zeros((2, s, s))
+    cen = np.full(s * s, 3.0)  # a raw logit of 3 counts as 3, not sigmoid(3)
+    loc = np.full((4, s, s), np.tanh(1 / trk.geometry.scale))  # predicts a 2 px box
+    box, score = trk._postprocess(cls, cen, loc, 1.0, (400, 400, 3))
+    assert score == pytest.approx((0.5 + 3.0) / 2)
+    assert box[2] == 10.0 and box[3] == 10.0
+
+
+def test_tracker_init_and_track_keep_the_box_in_the_image():
+    trk = _tracker()
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 30, (120, 160, 3), dtype=np.uint8) for _ in range(5)]
+    trk.init(frames[0], (60, 40, 30, 20))
+    assert trk.center.tolist() == [75.0, 50.0]  # x + w/2: the centre the output convention implies
+    for f in frames[1:]:
+        box, score = trk.track(f)
+        cx, cy = box[0] + box[2] / 2, box[1] + box[3] / 2
+        assert 0 <= cx <= 160 and 0 <= cy <= 120
+        assert box[2] >= trk.config.min_size and np.isfinite(score)
+
+
+@pytest.mark.parametrize("box", [(200, 10, 5, 5), (10, 10, 0, 5), (10, 10, 5, -1), (-50, 0, 10, 10)])
+def test_bad_init_boxes_are_clear_errors(box):
+    trk = _tracker()
+    with pytest.raises(TdaError):
+        trk.init(np.zeros((100, 100, 3), np.uint8), box)
+
+
+def test_same_seed_same_result():
+    frames = [np.random.default_rng(i).integers(0, 40, (90, 120, 3), dtype=np.uint8) for i in range(4)]
+
+    def run():
+        trk = Tracker(random_net(tiny_config(), seed=3), TrackConfig(), device="cpu")
+        trk.init(frames[0], (50, 30, 20, 25))
+        return [trk.track(f) for f in frames[1:]]
+
+    assert run() == run()
