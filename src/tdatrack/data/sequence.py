@@ -24,13 +24,17 @@ class Sequence:
     gt: np.ndarray
     attributes: dict[str, int] = field(default_factory=dict)
     dataset: str = ""
+    # LaSOT / GOT-10k style absence flags (True: target absent), one per frame
+    absent: np.ndarray | None = None
+    # set when a reader did not list the frames (evaluation needs the GT only)
+    num_frames: int | None = None
 
     def __post_init__(self):
         self.gt = np.asarray(self.gt, dtype=np.float64).reshape(-1, 4)
         self.frames = [Path(p) for p in self.frames]
 
     def __len__(self) -> int:
-        return len(self.frames)
+        return len(self.frames) if self.frames or self.num_frames is None else self.num_frames
 
     @property
     def init_box(self) -> tuple[float, float, float, float]:

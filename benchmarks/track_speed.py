@@ -1,0 +1,175 @@
+"""Tracking speed of the paper network on this machine, per stage, against the
+official code when a checkout of it is given.
+
+    python benchmarks/track_speed.py [--checkpoint CKPT] [--threads 2] [--frames 120]
+                                     [--official /path/to/TDA-Track/TDA-Track]
+
+Prints FPS at 640x360 and 1280x720 and the median time per stage (crop, backbone,
+correlation, transformer, heads, post-processing). Without a checkpoint the paper
+network gets input-sensitive random weights (speed does not depend on the values).
+With --official, the official tracker (its `pysot` package imported from that
+folder, CPU device) runs on the same frames with the same weights in the same
+process, and the ratio is printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+import types
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+
+
+def make_frames(n: int, size: tuple[int, int], seed: int = 0):
+    """A textured scene with a moving bright target: every crop differs."""
+    rng = np.random.default_rng(seed)
+    w, h = size
+    base = cv2.GaussianBlur(rng.integers(0, 255, (h, w, 3), dtype=np.uint8), (0, 0), 3)
+    frames, boxes = [], []
+    bw, bh = w // 16, h // 12
+    for i in range(n):
+        img = np.roll(base, i, axis=1).copy()
+        cx = w / 2 + w / 4 * np.sin(i / 20)
+        cy = h / 2 + h / 5 * np.cos(i / 25)
+        x, y = int(cx - bw / 2), int(cy - bh / 2)
+        cv2.rectangle(img, (x, y), (x + bw, y + bh), (230, 230, 230), -1)
+        frames.append(img)
+        boxes.append((x, y, bw, bh))
+    return frames, boxes
+
+
+def time_ours(tracker, frames, box, warmup: int = 5):
+    tracker.init(frames[0], box)
+    ts = []
+    for i, f in enumerate(frames[1:]):
+        t0 = time.perf_counter()
+        tracker.track(f)
+        if i >= warmup:
+            ts.append(time.perf_counter() - t0)
+    return statistics.median(ts)
+
+
+def stages(tracker, frames, box, reps: int = 15):
+    """Median ms of each stage of one tracking step (fast engine)."""
+    from tdatrack.geometry import decode_loc  # noqa: F401
+    from tdatrack.tracking.crop import get_subwindow
+
+    tracker.init(frames[0], box)
+    tracker.track(frames[1])
+    net = tracker.engine.net if tracker.engine is not None else tracker.model
+    fmt = tracker.engine._fmt if tracker.engine is not None else (lambda x: x)
+    geo = tracker.geometry
+    img = frames[2]
+    st = tracker.state
+    out: dict[str, list[float]] = {k: [] for k in ("crop", "backbone", "correlation", "transformer", "heads", "post")}
+    s_x = round(tracker._search_size(img.shape) * geo.instance_size / geo.exemplar_size)
+    with torch.inference_mode():
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            crop = get_subwindow(img, tracker.center, geo.instance_size, s_x, tracker.pad)
+            x = fmt(tracker._to_tensor(crop))
+            t1 = time.perf_counter()
+            xf, _ = net.backbone(x.unsqueeze(1), (st.window1, st.window2))
+            t2 = time.perf_counter()
+            src = net.similarity(xf[:, 0], st.zf)
+            t3 = time.perf_counter()
+            mem = net.grader.transformer.encode(src, st.memory, net.hw)
+            dec = net.grader.transformer.decode(src, mem)
+            t4 = time.perf_counter()
+            o = net.grader.heads(dec, net.hw)
+            t5 = time.perf_counter()
+            center, size = tracker.center.copy(), tracker.size.copy()
+            tracker._postprocess(o["cls"][0].numpy(), o["cen"][0].numpy().reshape(-1), o["loc"][0].numpy(),
+                                 geo.exemplar_size / tracker._search_size(img.shape), img.shape)
+            tracker.center, tracker.size = center, size
+            t6 = time.perf_counter()
+            for k, a, b in (("crop", t0, t1), ("backbone", t1, t2), ("correlation", t2, t3),
+                            ("transformer", t3, t4), ("heads", t4, t5), ("post", t5, t6)):
+                out[k].append((b - a) * 1000)
+    return {k: statistics.median(v) for k, v in out.items()}
+
+
+def official_tracker(folder: Path, state_dict):
+    """The official TCTrackTracker on the CPU, weights from our network's state dict."""
+    sys.path.insert(0, str(folder))
+    try:
+        import torchvision  # noqa: F401
+    except ImportError:  # the tracker module imports torchvision but never uses it
+        tv = types.ModuleType("torchvision")
+        tv.models = types.ModuleType("torchvision.models")
+        tv.utils = types.ModuleType("torchvision.utils")
+        tv.utils.make_grid = tv.utils.save_image = None
+        sys.modules.update({"torchvision": tv, "torchvision.models": tv.models, "torchvision.utils": tv.utils})
+    from pysot.core.config import cfg
+
+    cfg.merge_from_file(str(folder / "experiments" / "TDA-Track" / "config.yaml"))
+    cfg.CUDA = False
+    from pysot.models.utile_tctrack.model_builder import ModelBuilder_tctrack
+    from pysot.tracker.tctrack_tracker import TCTrackTracker
+
+    model = ModelBuilder_tctrack("test", align_backbone=False, align_head=False).cpu().eval()
+    official = model.state_dict()
+    for k, v in state_dict.items():
+        official[k] = v.reshape(official[k].shape).clone()
+    model.load_state_dict(official)
+    trk = TCTrackTracker(model)
+    hp = [cfg.TRACK.PENALTY_K, cfg.TRACK.WINDOW_INFLUENCE, cfg.TRACK.LR]
+
+    class Wrap:
+        def init(self, img, box):
+            trk.init(img, box)
+
+        def track(self, img):
+            return trk.track(img, hp)
+
+    return Wrap()
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--checkpoint", default=None)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--frames", type=int, default=120)
+    ap.add_argument("--official", type=Path, default=None, help="folder holding the official pysot/ package")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+
+    from helpers import fanin_init_
+    from tdatrack.config import ModelConfig, TrackConfig
+    from tdatrack.models.network import TCTrackNet
+    from tdatrack.tracking.tracker import Tracker
+
+    if args.checkpoint:
+        base = Tracker.from_checkpoint(args.checkpoint, device="cpu", fast=False)
+        net, tcfg = base.model, base.config
+    else:
+        net, tcfg = fanin_init_(TCTrackNet(ModelConfig(legacy_layout=True))).eval(), TrackConfig(score_mode="legacy")
+    print(f"torch {torch.__version__}, {args.threads} threads, CPU capability {torch.backends.cpu.get_cpu_capability()}")
+    for size in ((640, 360), (1280, 720)):
+        frames, boxes = make_frames(args.frames, size)
+        fast = Tracker(net, tcfg, device="cpu", fast=True)
+        with torch.inference_mode():
+            t_fast = time_ours(fast, frames, boxes[0])
+            t_plain = time_ours(Tracker(net, tcfg, device="cpu", fast=False), frames, boxes[0])
+        line = (f"{size[0]}x{size[1]}: tdatrack {1000 * t_fast:.1f} ms/frame = {1 / t_fast:.1f} FPS "
+                f"(unfused {1000 * t_plain:.1f} ms = {1 / t_plain:.1f} FPS)")
+        if args.official:
+            off = official_tracker(args.official, net.state_dict())
+            with torch.inference_mode():
+                t_off = time_ours(off, frames, boxes[0])
+            line += f"; official {1000 * t_off:.1f} ms = {1 / t_off:.1f} FPS; speed-up x{t_off / t_fast:.2f}"
+        print(line)
+        st = stages(fast, frames, boxes[0])
+        print("   stages (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in st.items()))
+
+
+if __name__ == "__main__":
+    main()

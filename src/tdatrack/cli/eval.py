@@ -1,0 +1,131 @@
+"""`tdatrack eval`: OPE metrics of result files against a benchmark's annotations.
+
+Results layout: ``RESULTS/<tracker>/<seq>.txt``, one ``x,y,w,h`` line per frame
+(comma, tab or space separated). Only annotation and result files are read: no image
+is opened (the image folders are not even listed).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+from ..errors import TdaError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "eval", help="success / precision / normalized precision of tracking results",
+        description="Evaluate RESULTS/<tracker>/<seq>.txt against a benchmark (one-pass evaluation).")
+    p.add_argument("--root", required=True, help="benchmark folder (data_seq/ + anno/, OTB, VOT, ...)")
+    p.add_argument("--dataset", help="dataset layout/name (default: detected; folder layout first)")
+    p.add_argument("--results", required=True, help="folder holding one sub-folder per tracker")
+    p.add_argument("--trackers", nargs="+", metavar="NAME", help="trackers to evaluate (default: all)")
+    p.add_argument("--protocol", default="tda", choices=["tda", "pysot", "got10k"],
+                   help="whose conventions to reproduce (default: tda, the TDA-Track toolkit)")
+    p.add_argument("--attributes", metavar="FILE",
+                   help="attributes.json ({seq: {ATTR: 0/1}}) overriding the benchmark's own")
+    p.add_argument("--json", metavar="FILE", help="write the results as JSON ('-' for stdout)")
+    p.add_argument("--plots", metavar="DIR", help="write success/precision plots (PNG and PDF) here")
+    p.add_argument("--report", metavar="FILE.html", help="write a self-contained HTML report")
+    p.add_argument("--sequence", metavar="NAME", help="also plot per-frame centre error and IoU of one sequence")
+    p.add_argument("--allow-missing", action="store_true",
+                   help="skip missing result files (listed on stderr) instead of failing")
+    p.set_defaults(func=run)
+
+
+def _trackers(results: Path, wanted: list[str] | None) -> list[str]:
+    if not results.is_dir():
+        raise TdaError(f"results folder not found: {results}")
+    found = sorted(e.name for e in os.scandir(results) if e.is_dir() and not e.name.startswith("."))
+    if wanted:
+        missing = [t for t in wanted if t not in found]
+        if missing:
+            raise TdaError(f"no results folder for tracker {missing[0]!r} in {results} "
+                           f"(found: {', '.join(found) or 'none'})")
+        return list(dict.fromkeys(wanted))
+    if not found:
+        raise TdaError(f"{results}: no tracker folders (expected RESULTS/<tracker>/<seq>.txt)")
+    return found
+
+
+def load_results(results: Path, trackers: list[str], gts: dict, allow_missing: bool = False):
+    """{tracker: {seq: (N, 4)}}; missing files and wrong line counts are errors."""
+    from ..data.benchmarks import read_box_files
+
+    missing, pairs = [], []
+    for t in trackers:
+        for seq in gts:
+            path = results / t / f"{seq}.txt"
+            (pairs.append((t, seq, path)) if path.is_file() else missing.append(path))
+    out: dict[str, dict] = {t: {} for t in trackers}
+    # every result file in one parse: thousands of files cost one (parallel) C call
+    for (t, seq, path), arr in zip(pairs, read_box_files([p for _, _, p in pairs], 4, "result")):
+        if len(arr) != len(gts[seq]):
+            raise TdaError(f"{path}: {len(arr)} boxes, expected {len(gts[seq])} (one per frame of {seq!r})")
+        out[t][seq] = arr
+    if missing:
+        if not allow_missing:
+            more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+            raise TdaError(f"result file missing: {missing[0]}{more}; use --allow-missing to skip")
+        print(f"warning: {len(missing)} result files missing, skipped:", file=sys.stderr)
+        for path in missing:
+            print(f"  {path}", file=sys.stderr)
+    empty = [t for t, b in out.items() if not b]
+    for t in empty:
+        print(f"warning: tracker {t!r} has no result files; left out", file=sys.stderr)
+        del out[t]
+    if not out:
+        raise TdaError("no results to evaluate")
+    return out
+
+
+def run(args) -> int:
+    from ..data.benchmarks import open_benchmark, read_attributes_json
+    from ..evaluation import report
+    from ..evaluation.metrics import evaluate
+
+    seqs = open_benchmark(args.root, args.dataset, with_frames=False)
+    if not seqs:
+        raise TdaError(f"{args.root}: the benchmark has no sequences")
+    gts = {s.name: s.gt for s in seqs}
+    absent = {s.name: s.absent for s in seqs if getattr(s, "absent", None) is not None}
+    attributes = {s.name: s.attributes for s in seqs if s.attributes}
+    if args.attributes:
+        attributes.update(read_attributes_json(args.attributes))
+    if args.sequence is not None and args.sequence not in gts:
+        names = ", ".join(list(gts)[:10]) + (", ..." if len(gts) > 10 else "")
+        raise TdaError(f"--sequence {args.sequence!r}: no such sequence (have: {names})")
+    if args.sequence is not None and not (args.plots or args.report):
+        raise TdaError("--sequence needs --plots DIR or --report FILE.html to draw into")
+
+    results_dir = Path(args.results)
+    boxes = load_results(results_dir, _trackers(results_dir, args.trackers), gts, args.allow_missing)
+    results = evaluate(gts, boxes, args.protocol, absent)
+
+    if args.json != "-":  # keep stdout pure JSON when it carries the document
+        print(f"{len(gts)} sequences, {sum(len(g) for g in gts.values())} frames, protocol {args.protocol}")
+        print(report.format_table(results))
+        if attributes:
+            tables = report.format_attribute_tables(results, attributes)
+            if tables:
+                print()
+                print(tables)
+    if args.json:
+        report.write_json(args.json, report.to_json(results, args.protocol, attributes))
+    sequence = None
+    if args.sequence is not None:
+        sequence = (args.sequence, gts[args.sequence],
+                    {t: b[args.sequence] for t, b in boxes.items() if args.sequence in b})
+    if args.plots:
+        written = report.write_plots(results, args.plots, attributes)
+        if sequence is not None:
+            written += report.write_sequence_plots(*sequence, args.plots)
+        if args.json != "-":
+            print(f"wrote {len(written)} plot files to {args.plots}")
+    if args.report:
+        report.atomic_write_text(args.report, report.html_report(results, args.protocol, attributes, sequence))
+        if args.json != "-":
+            print(f"wrote {args.report}")
+    return 0

@@ -1,0 +1,145 @@
+"""`tdatrack test`: run a tracker over a benchmark and write one result file per sequence.
+
+Results go to ``OUT/<name>/<seq>.txt`` (one ``x,y,w,h`` line per frame, line 1 the
+GT init box) and per-frame times to ``OUT/<name>/times/<seq>_time.txt``. Each file is
+written whole through a temp file and a rename, so a killed run leaves no half
+file, and a rerun skips the sequences already finished.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+from ..data.sequence import Sequence
+from ..errors import TdaError
+from ..models.checkpoint import atomic_write
+
+
+@dataclass
+class TrackerSpec:
+    """A picklable recipe for a tracker, so worker processes can build their own."""
+
+    kind: str  # "checkpoint" or "peer"
+    name: str  # checkpoint path / shipped-model name, or peer name
+    device: str | None = None
+    model_dir: str | None = None
+    exact: bool = False
+    overrides: dict = field(default_factory=dict)
+
+    def default_result_name(self) -> str:
+        if self.kind == "peer":
+            return self.name.upper() if self.name in ("csrt", "kcf", "mil") else {"nanotrack": "NanoTrack", "vittrack": "ViTTrack"}.get(self.name, self.name)
+        return Path(self.name).stem
+
+    def build(self):
+        if self.kind == "peer":
+            from ..tracking.peers import OpenCVTracker
+
+            return OpenCVTracker(self.name, self.model_dir)
+        from ..tracking.tracker import Tracker
+
+        return Tracker.from_checkpoint(self.name, device=self.device, exact=self.exact, **self.overrides)
+
+
+def result_path(out: Path, seq: str) -> Path:
+    return out / f"{seq}.txt"
+
+
+def is_finished(out: Path, seq: Sequence) -> bool:
+    path = result_path(out, seq.name)
+    if not path.is_file():
+        return False
+    with open(path, "rb") as f:
+        return sum(1 for line in f if line.strip()) == len(seq)
+
+
+def run_sequence(tracker, seq: Sequence, out: Path) -> dict:
+    """Track one sequence; returns {"name", "frames", "fps"}."""
+    boxes = np.zeros((len(seq), 4))
+    times = np.zeros(len(seq))
+    init = seq.init_box
+    if not all(np.isfinite(init)) or init[2] <= 0 or init[3] <= 0:
+        raise TdaError(f"sequence {seq.name!r}: the first ground-truth box {init} is not a valid init box")
+    for i in range(len(seq)):
+        image = seq.load_frame(i)
+        t0 = time.perf_counter()
+        if i == 0:
+            tracker.init(image, init)
+            box = init
+        else:
+            box, _ = tracker.track(image)
+        times[i] = time.perf_counter() - t0
+        boxes[i] = box
+    text = "".join(",".join(f"{v:.4f}" for v in b) + "\n" for b in boxes)
+    (out / "times").mkdir(parents=True, exist_ok=True)
+    atomic_write(out / "times" / f"{seq.name}_time.txt",
+                 lambda tmp: Path(tmp).write_text("".join(f"{t:.6f}\n" for t in times)))
+    atomic_write(result_path(out, seq.name), lambda tmp: Path(tmp).write_text(text))
+    fps = (len(seq) - 1) / times[1:].sum() if len(seq) > 1 and times[1:].sum() > 0 else 0.0
+    return {"name": seq.name, "frames": len(seq), "fps": float(fps)}
+
+
+_WORKER_TRACKER = None
+
+
+def _worker_init(spec: TrackerSpec, threads: int):
+    import torch
+
+    torch.set_num_threads(threads)
+    global _WORKER_TRACKER
+    _WORKER_TRACKER = spec.build()
+
+
+def _worker_run(seq: Sequence, out: str) -> dict:
+    return run_sequence(_WORKER_TRACKER, seq, Path(out))
+
+
+def run_benchmark(spec: TrackerSpec, sequences: list[Sequence], out: str | Path, name: str | None = None,
+                  workers: int = 1, progress: bool = True, log=print) -> dict:
+    """Run ``spec`` over ``sequences``; returns a summary with per-sequence FPS."""
+    from tqdm import tqdm
+
+    out = Path(out) / (name or spec.default_result_name())
+    out.mkdir(parents=True, exist_ok=True)
+    todo = [s for s in sequences if not is_finished(out, s)]
+    done = len(sequences) - len(todo)
+    if done:
+        log(f"{done} of {len(sequences)} sequences already finished in {out}; skipping them")
+    results: list[dict] = []
+    bar = tqdm(total=len(todo), unit="seq", disable=None if progress else True, desc=out.name)
+    if workers <= 1 or len(todo) <= 1:
+        tracker = spec.build() if todo else None
+        for seq in todo:
+            bar.set_postfix_str(seq.name)
+            results.append(run_sequence(tracker, seq, out))
+            bar.update(1)
+    else:
+        threads = max(1, (os.cpu_count() or 1) // workers)
+        ctx = get_context("spawn")  # torch and fork do not mix
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
+                                 initargs=(spec, threads)) as pool:
+            futures = {pool.submit(_worker_run, s, str(out)): s for s in todo}
+            for fut in as_completed(futures):
+                results.append(fut.result())  # a failed sequence stops the run; finished files stay
+                bar.update(1)
+    bar.close()
+    summary_path = out / "speed.json"
+    speeds = {}
+    if summary_path.is_file():
+        try:
+            speeds = json.loads(summary_path.read_text())
+        except (ValueError, OSError):
+            speeds = {}
+    speeds.update({r["name"]: r["fps"] for r in results})
+    atomic_write(summary_path, lambda tmp: Path(tmp).write_text(json.dumps(speeds, indent=1, sort_keys=True)))
+    fps = [v for v in speeds.values() if v > 0]
+    return {"out": str(out), "sequences": len(sequences), "ran": len(results),
+            "mean_fps": float(np.mean(fps)) if fps else 0.0, "per_sequence_fps": speeds}

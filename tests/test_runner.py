@@ -1,0 +1,71 @@
+import json
+
+import numpy as np
+import pytest
+
+from helpers import random_net, tiny_config
+from tdatrack.cli import main
+from tdatrack.config import TrackerConfig
+from tdatrack.models.checkpoint import save_checkpoint
+
+
+def test_test_and_eval_over_uav123_mini_with_opencv_peers(shared_dir, tmp_path, capsys):
+    root = shared_dir / "data" / "uav123-mini"
+    res = tmp_path / "res"
+    assert main(["test", "--tracker", "kcf", "--root", str(root), "--out", str(res)]) == 0
+    assert main(["test", "--tracker", "nanotrack", "--model-dir", str(shared_dir / "models"),
+                 "--root", str(root), "--out", str(res), "--sequence", "wakeboard7"]) == 0
+    gt = np.loadtxt(root / "anno" / "boat1.txt", delimiter=",")
+    kcf = np.loadtxt(res / "KCF" / "boat1.txt", delimiter=",")
+    assert kcf.shape == gt.shape and np.allclose(kcf[0], gt[0])
+    assert json.loads((res / "KCF" / "speed.json").read_text())["boat1"] > 0
+    # a rerun skips finished sequences
+    before = (res / "KCF" / "boat1.txt").stat().st_mtime_ns
+    assert main(["test", "--tracker", "kcf", "--root", str(root), "--out", str(res)]) == 0
+    assert (res / "KCF" / "boat1.txt").stat().st_mtime_ns == before
+    capsys.readouterr()
+    out_json = tmp_path / "scores.json"
+    assert main(["eval", "--root", str(root), "--results", str(res), "--trackers", "KCF",
+                 "--json", str(out_json)]) == 0
+    doc = json.loads(out_json.read_text())
+    kcf_scores = doc["trackers"]["KCF"]
+    assert 0.0 < kcf_scores["success"] < 0.96
+    assert set(kcf_scores["per_sequence"]) == {"boat1", "building4", "wakeboard7"}
+    # NanoTrack ran one sequence only: eval names the missing file unless told to skip
+    code = main(["eval", "--root", str(root), "--results", str(res), "--trackers", "NanoTrack"])
+    assert code == 2 and "boat1" in capsys.readouterr().err
+    assert main(["eval", "--root", str(root), "--results", str(res), "--trackers", "NanoTrack",
+                 "--allow-missing"]) == 0
+
+
+def test_test_with_a_checkpoint_and_workers(tmp_path, capsys):
+    import cv2
+
+    root = tmp_path / "bench"
+    rng = np.random.default_rng(0)
+    for s in ("a", "b"):
+        d = root / "data_seq" / s
+        d.mkdir(parents=True)
+        lines = []
+        for i in range(4):
+            img = rng.integers(0, 30, (80, 100, 3), dtype=np.uint8)
+            cv2.imwrite(str(d / f"{i + 1:06d}.jpg"), img)
+            lines.append(f"{30 + i},20,15,12")
+        (root / "anno").mkdir(exist_ok=True)
+        (root / "anno" / f"{s}.txt").write_text("\n".join(lines) + "\n")
+    cfg = TrackerConfig(model=tiny_config())
+    ck = save_checkpoint(tmp_path / "tiny.pt", random_net(cfg.model).state_dict(), cfg)
+    res = tmp_path / "res"
+    assert main(["test", "--checkpoint", str(ck), "--root", str(root), "--out", str(res), "--workers", "2"]) == 0
+    for s in ("a", "b"):
+        rows = np.loadtxt(res / "tiny" / f"{s}.txt", delimiter=",")
+        assert rows.shape == (4, 4) and list(rows[0]) == [30, 20, 15, 12]
+    assert main(["eval", "--root", str(root), "--results", str(res)]) == 0
+
+
+def test_test_bad_input(tmp_path, capsys):
+    code = main(["test", "--tracker", "kcf", "--root", str(tmp_path / "none"), "--out", str(tmp_path / "r")])
+    assert code == 2
+    code = main(["test", "--tracker", "kcf", "--root", str(tmp_path), "--dataset", "bogus", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 2 and "bogus" in err
