@@ -181,12 +181,23 @@ def parse_override(text: str) -> tuple[list[str], Any]:
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
     for text in overrides:
         path, value = parse_override(text)
-        node = data
-        for part in path[:-1]:
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise TdaError(f"override {text!r}: {part!r} is not a section")
-        node[path[-1]] = value
+        node: Any = data
+        for i, part in enumerate(path):
+            last = i == len(path) - 1
+            if isinstance(node, list):  # list items by index: data.source.0.root=...
+                if not part.isdigit() or int(part) >= len(node):
+                    raise TdaError(f"override {text!r}: no item {part!r} in that list")
+                if last:
+                    node[int(part)] = value
+                else:
+                    node = node[int(part)]
+            elif isinstance(node, dict):
+                if last:
+                    node[part] = value
+                else:
+                    node = node.setdefault(part, {})
+            else:
+                raise TdaError(f"override {text!r}: {path[i - 1]!r} is not a section")
     return data
 
 

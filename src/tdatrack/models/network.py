@@ -17,6 +17,7 @@ forward over the same frames.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -34,6 +35,23 @@ def xcorr_depthwise(x: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
     b, c = kernel.shape[:2]
     out = F.conv2d(x.reshape(1, b * c, *x.shape[2:]), kernel.reshape(b * c, 1, *kernel.shape[2:]), groups=b * c)
     return out.reshape(b, c, *out.shape[2:])
+
+
+def xcorr_depthwise_taps(x: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
+    """The same correlation as a sum over the kernel taps of shifted slices times a
+    per-channel scale: only Slice, Mul and Add, no convolution with a runtime weight,
+    so ONNX Runtime and TensorRT run it without dynamic-kernel support."""
+    kh, kw = kernel.shape[-2:]
+    oh, ow = x.shape[-2] - kh + 1, x.shape[-1] - kw + 1
+    out = None
+    for i in range(kh):
+        for j in range(kw):
+            term = x[:, :, i:i + oh, j:j + ow] * kernel[:, :, i:i + 1, j:j + 1]
+            out = term if out is None else out + term
+    return out
+
+
+XCORR = {"conv": xcorr_depthwise, "taps": xcorr_depthwise_taps}
 
 
 def _tower(dim: int, n: int) -> list[nn.Module]:
@@ -64,6 +82,10 @@ class Grader(nn.Module):
             for layer in m.modules():
                 if isinstance(layer, nn.Conv2d):
                     nn.init.normal_(layer.weight, std=0.01)
+        # start every cell with a box about the template's context size: a zero-size box
+        # has zero IoU and so no IoU-loss gradient when training from scratch
+        with torch.no_grad():
+            self.convloc[-1].bias.fill_(math.tanh(cfg.exemplar_size / 4 / (cfg.instance_size // 2)))
 
     def heads(self, tokens: torch.Tensor, hw: tuple[int, int]) -> dict[str, torch.Tensor]:
         b, s, c = tokens.shape
@@ -108,6 +130,9 @@ class TCTrackNet(nn.Module):
         self.geometry = Geometry.from_config(cfg)
         self.backbone = TemporalAlexNet(tuple(cfg.channels))
         self.grader = Grader(cfg)
+        # "conv": grouped conv with the template as its weight; "taps": the same maths
+        # with elementwise ops only (what the ONNX export writes)
+        self.xcorr = "conv"
         # the official code never trains block1/block2
         for p in list(self.backbone.block1.parameters()) + list(self.backbone.block2.parameters()):
             p.requires_grad_(False)
@@ -125,10 +150,10 @@ class TCTrackNet(nn.Module):
 
     def similarity(self, xf: torch.Tensor, zf: torch.Tensor) -> torch.Tensor:
         """F_t as tokens (B, S, d)."""
-        return self.grader.conv2(xcorr_depthwise(xf, zf)).flatten(2).transpose(1, 2)
+        return self.grader.conv2(XCORR[self.xcorr](xf, zf)).flatten(2).transpose(1, 2)
 
     def initial_memory(self, xf: torch.Tensor, zf: torch.Tensor) -> torch.Tensor:
-        return self.grader.conv1(xcorr_depthwise(xf, zf)).flatten(2).transpose(1, 2)
+        return self.grader.conv1(XCORR[self.xcorr](xf, zf)).flatten(2).transpose(1, 2)
 
     def _handover(self, memory: torch.Tensor) -> torch.Tensor:
         """Memory as the next tracking step's encoder sees it.
@@ -157,6 +182,10 @@ class TCTrackNet(nn.Module):
         return out, TrackState(state.zf, w1, w2, self._handover(memory))
 
     # ------------------------------------------------------------------ training
+    def forward(self, template: torch.Tensor, frames: torch.Tensor, decode_all: bool = False):
+        """Same as :meth:`forward_clip` (so DistributedDataParallel can wrap the network)."""
+        return self.forward_clip(template, frames, decode_all)
+
     def forward_clip(self, template: torch.Tensor, frames: torch.Tensor, decode_all: bool = False) -> dict[str, torch.Tensor]:
         """Template (B, 3, Z, Z) and search frames (B, L, 3, X, X), oldest first.
 

@@ -1,0 +1,37 @@
+# A narrow network on smaller crops that trains on 2 CPU cores in well under an hour
+# on `tdatrack synth` data: day as the labelled source, mined night as the target.
+model:
+  exemplar_size: 103
+  instance_size: 199
+  channels: [32, 64, 96, 96, 64]
+  d_model: 64
+  nhead: 4
+  dim_feedforward: 128
+  tif_hidden: 16
+  head_convs: 2
+  dropout: 0.0
+data:
+  source:
+    - {kind: frames, root: data/synth/day}
+  target:
+    - {kind: crop_cache, root: data/mined/crop511}
+  num_prev: 3
+  frame_range: 30
+  search: {shift: 40, scale: 0.18, blur: 0.2, color: 1.0}
+  workers: 2
+optim:
+  epochs: 12
+  iters_per_epoch: 100
+  batch_size: 16
+  base_lr: 0.005
+  encoder_lr: 0.005
+  backbone_lr_mult: 1.0
+  freeze_epochs: 0
+  warmup_epochs: 1
+  lr_end: 0.05
+da:
+  enabled: true
+  align: both
+  discriminator: {kind: tc, dim: 64, depth: 2, heads: 4, upsample: 32, patch: 4}
+pretrained: ""
+out: runs/tda-tiny

@@ -1,0 +1,169 @@
+"""Training samples (spec §5.3, its bugs fixed): a template plus T-1 previous search
+frames and the current one from one track, with labels for the current frame.
+
+Every sample is drawn from its own generator seeded by (seed, epoch, domain, index),
+so samples do not depend on data-loader workers, their number, or a resume.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+
+from ..geometry import Geometry
+from ..train.labels import make_labels
+from .train_sets import CACHE_EXEMPLAR, TrainSet
+
+# PCA lighting noise of the SiamFC/pysot colour augmentation (RGB eigen-basis scaled by the eigenvalues)
+_RGB_VAR = np.array([[-0.55919361, 0.98062831, -0.41940627],
+                     [1.72091413, 0.19879334, -1.82968581],
+                     [4.64467907, 4.73710203, 4.88324118]], dtype=np.float32)
+
+
+@dataclass
+class AugmentConfig:
+    shift: float = 0.0  # pixels of the output crop
+    scale: float = 0.0  # relative, per axis
+    blur: float = 0.0  # probability of the cross-shaped motion blur
+    color: float = 1.0  # probability of the PCA lighting noise
+
+
+def _blur(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    size = int(rng.integers(5, 46)) | 1
+    kernel = np.zeros((size, size), np.float32)
+    c = size // 2
+    wx = rng.random()
+    kernel[:, c] += wx / size
+    kernel[c, :] += (1 - wx) / size
+    return cv2.filter2D(image, -1, kernel)
+
+
+def _color(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    offset = (_RGB_VAR @ rng.standard_normal((3, 1)).astype(np.float32))[::-1].reshape(3)
+    return image - offset
+
+
+def _warp(image: np.ndarray, box: np.ndarray, out: int, window: float, geo_draw, pad) -> tuple[np.ndarray, np.ndarray]:
+    """Crop a window of side ``window`` (cache pixels; scaled and shifted by ``geo_draw``) around
+    the cache centre and resize it to ``out`` pixels. Returns the crop and the box in it."""
+    sx, sy, dx, dy = geo_draw
+    h, w = image.shape[:2]
+    cw, ch = min(window * sx, w), min(window * sy, h)
+    cx, cy = (w - 1) / 2, (h - 1) / 2
+    # shift in cache pixels, kept inside the image as pysot does
+    dx = float(np.clip(dx * window / out, -(cx - cw / 2), w - 1 - cx - cw / 2)) if cw < w else 0.0
+    dy = float(np.clip(dy * window / out, -(cy - ch / 2), h - 1 - cy - ch / 2)) if ch < h else 0.0
+    x1, y1 = cx + dx - (cw - 1) / 2, cy + dy - (ch - 1) / 2
+    a, b = (out - 1) / max(cw - 1, 1e-6), (out - 1) / max(ch - 1, 1e-6)
+    m = np.array([[a, 0, -a * x1], [0, b, -b * y1]], dtype=np.float64)
+    crop = cv2.warpAffine(image, m, (out, out), borderMode=cv2.BORDER_CONSTANT, borderValue=tuple(float(v) for v in pad))
+    bx = np.array([(box[0] - x1) * a, (box[1] - y1) * b, (box[2] - x1) * a, (box[3] - y1) * b])
+    return crop, bx
+
+
+class SampleDraw:
+    """The frame choice of one sample."""
+
+    def __init__(self, frame_range: int, num_prev: int):
+        self.frame_range = frame_range
+        self.num_prev = num_prev
+
+    def frames(self, n: int, rng: np.random.Generator) -> tuple[int, list[int], int]:
+        """(template index, previous indices oldest first, search index) in a track of n frames."""
+        t = int(rng.integers(n))
+        lo, hi = max(0, t - self.frame_range), min(n, t + self.frame_range + 1)
+        search_range = np.arange(lo, hi)
+        k = int(rng.integers(len(search_range)))
+        p = self.num_prev
+        if p == 0:
+            prev: list[int] = []
+        elif k >= p + 2:  # enough earlier frames: distinct positions, the last one just before
+            pos = np.sort(rng.choice(k - 1, p - 1, replace=False)).tolist() + [k - 1] if p > 1 else [k - 1]
+            prev = [int(search_range[i]) for i in pos]
+        elif k > 0:
+            pos = np.sort(rng.integers(0, k, p - 1)).tolist() + [k - 1] if p > 1 else [k - 1]
+            prev = [int(search_range[i]) for i in pos]
+        else:
+            prev = [int(search_range[0])] * p
+        return t, prev, int(search_range[k])
+
+
+class TrackingSamples(torch.utils.data.Dataset):
+    """Template + T search frames + labels, drawn from one or more training sets."""
+
+    def __init__(self, sets: list[TrainSet], geo: Geometry, length: int, num_prev: int = 3, frame_range: int = 50,
+                 template_aug: AugmentConfig | None = None, search_aug: AugmentConfig | None = None,
+                 seed: int = 0, domain: int = 0, legacy_positive: bool = False, num_use: list[int] | None = None):
+        if not sets:
+            raise ValueError("no training set")
+        self.sets = sets
+        self.geo = geo
+        self.length = length
+        self.draw = SampleDraw(frame_range, num_prev)
+        self.template_aug = template_aug or AugmentConfig(shift=4, scale=0.05, color=1.0)
+        self.search_aug = search_aug or AugmentConfig(shift=64, scale=0.18, blur=0.2, color=1.0)
+        self.seed, self.domain, self.epoch = seed, domain, 0
+        self.legacy_positive = legacy_positive
+        # pick a video with probability proportional to its number of tracks, sets by their weight
+        self.entries = [(si, vi) for si, s in enumerate(sets) for vi, v in enumerate(s.videos) for _ in v.tracks]
+        weights = np.ones(len(self.entries))
+        if num_use:
+            counts = np.bincount([e[0] for e in self.entries], minlength=len(sets))
+            for i, (si, _) in enumerate(self.entries):
+                weights[i] = (num_use[si] if num_use[si] > 0 else counts[si]) / counts[si]
+        self.p = weights / weights.sum()
+
+    def __len__(self) -> int:
+        return self.length
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def sample(self, index: int) -> dict:
+        rng = np.random.default_rng([self.seed, self.epoch, self.domain, index])
+        si, vi = self.entries[int(rng.choice(len(self.entries), p=self.p))]
+        s = self.sets[si]
+        video = s.videos[vi]
+        track = list(video.tracks)[int(rng.integers(len(video.tracks)))]
+        n = len(video.tracks[track].frames)
+        ti, prev, xi = self.draw.frames(n, rng)
+        geo = self.geo
+        e, x = geo.exemplar_size, geo.instance_size
+        zimg, zbox = s.crop(video, track, ti)
+        ta = self.template_aug
+        tdraw = (1 + rng.uniform(-1, 1) * ta.scale, 1 + rng.uniform(-1, 1) * ta.scale,
+                 rng.uniform(-1, 1) * ta.shift, rng.uniform(-1, 1) * ta.shift)
+        pad = zimg.mean(axis=(0, 1))
+        z, _ = _warp(zimg, zbox, e, e * CACHE_EXEMPLAR / e, tdraw, pad)  # window of 127 cache px → e px
+        z = z.astype(np.float32)
+        if rng.random() < ta.color:
+            z = _color(z, rng)
+        sa = self.search_aug
+        # one geometric draw shared by every search frame (they share one crop transform)
+        sdraw = (1 + rng.uniform(-1, 1) * sa.scale, 1 + rng.uniform(-1, 1) * sa.scale,
+                 rng.uniform(-1, 1) * sa.shift, rng.uniform(-1, 1) * sa.shift)
+        window = x * CACHE_EXEMPLAR / e
+        searches, box = [], None
+        for fi in prev + [xi]:
+            img, b = s.crop(video, track, fi)
+            crop, box = _warp(img, b, x, window, sdraw, img.mean(axis=(0, 1)))
+            crop = crop.astype(np.float32)
+            if rng.random() < sa.color:
+                crop = _color(crop, rng)
+            if rng.random() < sa.blur:
+                crop = _blur(crop, rng)
+            searches.append(crop)
+        labels = make_labels(box, geo, rng, self.legacy_positive)
+        out = {
+            "template": torch.from_numpy(np.ascontiguousarray(z.transpose(2, 0, 1))),
+            "search": torch.from_numpy(np.ascontiguousarray(np.stack(searches).transpose(0, 3, 1, 2))),
+            "bbox": torch.from_numpy(box.astype(np.float32)),
+        }
+        out.update({k: torch.from_numpy(v) for k, v in labels.items()})
+        return out
+
+    def __getitem__(self, index: int) -> dict:
+        return self.sample(index)

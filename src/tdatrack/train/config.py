@@ -1,0 +1,117 @@
+"""Typed training configuration; presets in ``tdatrack/configs/*.yaml``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..config import ModelConfig, TrackConfig, from_dict, load, read_yaml, merge, apply_overrides
+from ..data.sampler import AugmentConfig
+from ..errors import TdaError
+from ..models.discriminator import DiscriminatorConfig
+from .losses import LossConfig
+
+PRESET_DIR = Path(__file__).resolve().parent.parent / "configs"
+
+
+@dataclass
+class DatasetSpec:
+    kind: str = "frames"  # "frames" (any benchmark layout, e.g. tdatrack synth) or "crop_cache"
+    root: str = ""
+    anno: str = ""  # crop cache index (default: train.json beside the crop511 folder)
+    dataset: str = ""  # benchmark reader name for kind=frames (default: detected)
+    num_use: int = -1  # picks per pass (-1: one per track)
+
+
+@dataclass
+class DataConfig:
+    source: list[DatasetSpec] = field(default_factory=list)  # labelled (day)
+    target: list[DatasetSpec] = field(default_factory=list)  # unlabelled (night), pseudo-labelled by mining
+    num_prev: int = 3  # previous search frames per sample (videorange)
+    frame_range: int = 50
+    template: AugmentConfig = field(default_factory=lambda: AugmentConfig(shift=4, scale=0.05, blur=0.0, color=1.0))
+    search: AugmentConfig = field(default_factory=lambda: AugmentConfig(shift=64, scale=0.18, blur=0.2, color=1.0))
+    workers: int = 2
+    legacy_positive: bool = False  # the official exact-centre positive rule
+
+
+@dataclass
+class OptimConfig:
+    epochs: int = 25
+    iters_per_epoch: int = 714
+    batch_size: int = 28  # global batch (split over DDP processes)
+    accumulate: int = 1  # micro-batches per optimiser step
+    base_lr: float = 0.001  # heads, conv1/conv2, decoder
+    encoder_lr: float = 0.005  # transformer encoder, once unfrozen
+    backbone_lr_mult: float = 0.1  # trained backbone layers, relative to base_lr
+    train_layers: list[str] = field(default_factory=lambda: ["block3", "temporalconv1", "b_f1", "temporalconv2", "b_f2"])
+    freeze_epochs: int = 10  # backbone and encoder frozen before this epoch
+    momentum: float = 0.9
+    weight_decay: float = 1e-4
+    warmup_epochs: int = 5
+    warmup_start: float = 0.2  # relative to the peak lr
+    lr_end: float = 0.01  # relative to the peak lr, at the last epoch
+    grad_clip: float = 10.0
+    max_loss: float = 1e4  # larger or non-finite losses skip the step
+    amp: bool = True  # bf16 autocast on CUDA (ignored on the CPU)
+    freeze_bn: bool = False  # every BatchNorm in eval mode (running statistics fixed)
+    sync_bn: bool = True  # SyncBatchNorm under multi-GPU DDP (CUDA only; gloo keeps per-process stats)
+
+
+@dataclass
+class DAConfig:
+    enabled: bool = True
+    align: str = "memory"  # "memory" (temporal contexts), "features" (F_t) or "both"
+    discriminator: DiscriminatorConfig = field(default_factory=DiscriminatorConfig)
+    adv_weight: float = 0.1  # weight of the least-squares adversarial loss
+    d_lr: float = 0.005
+    d_betas: tuple[float, float] = (0.9, 0.99)
+    d_poly: float = 0.8
+    target_loss_weight: float = 0.0  # supervised loss on the pseudo-labels (the paper: 0)
+    legacy_grl: bool = False  # the official GRL(-0.1) + flipped-label combination and sum/5
+
+
+@dataclass
+class TrainConfig:
+    model: ModelConfig = field(default_factory=ModelConfig)
+    track: TrackConfig = field(default_factory=TrackConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    da: DAConfig = field(default_factory=DAConfig)
+    pretrained: str = ""  # initial tracker weights (a tdatrack checkpoint or official .pth)
+    seed: int = 123456
+    out: str = "runs/train"
+    log_every: int = 10
+    checkpoint_every: int = 1  # epochs
+
+
+def presets() -> dict[str, Path]:
+    return {p.stem: p for p in sorted(PRESET_DIR.glob("*.yaml"))}
+
+
+def load_train_config(config: str | None, overrides: list[str] | None = None) -> TrainConfig:
+    """A preset name or a YAML path (which may name a preset under ``base:``), then overrides."""
+    data: dict = {}
+    where = "config"
+    if config:
+        path = Path(config)
+        if not path.is_file():
+            known = presets()
+            if config not in known:
+                raise TdaError(f"unknown preset or config file {config!r} (presets: {', '.join(known)})")
+            path = known[config]
+        data = read_yaml(path)
+        where = str(path)
+        base = data.pop("base", None)
+        if base:  # a preset (or file) under this one
+            from ..config import to_dict
+
+            data = merge(to_dict(load_train_config(base)), data)
+    data = apply_overrides(data, list(overrides or []))
+    cfg = from_dict(TrainConfig, data, where)
+    if cfg.da.align not in ("memory", "features", "both"):
+        raise TdaError(f"{where}: da.align must be memory, features or both, got {cfg.da.align!r}")
+    if cfg.da.discriminator.kind not in ("tc", "plain"):
+        raise TdaError(f"{where}: da.discriminator.kind must be tc or plain")
+    return cfg

@@ -1,0 +1,477 @@
+"""Training loops: the baseline (labelled source only) and TDA (source + target with
+adversarial alignment of temporal contexts and/or similarity features).
+
+One iteration of TDA, in the fixed least-squares formulation (source label 0, target 1):
+
+1. target clip → maps M_t (and F_t); the tracker's adversarial loss
+   ``adv_weight * mean((D(M_t) - 0)^2)`` pulls the target towards the source label;
+2. source clip → the supervised tracking loss; both backpropagate into the tracker;
+3. the discriminator learns ``mean((D(M_s) - 0)^2) + mean((D(M_t) - 1)^2)`` on detached maps;
+4. finite losses only: clip each network's gradient norm over its optimised
+   parameters, step both optimisers.
+
+``da.legacy_grl`` reproduces the official combination (a -0.1 gradient-reversal layer
+on the discriminator input plus flipped labels, outputs summed over B*T and divided by 5).
+
+Multi-process: run under ``torchrun``; the tracker is wrapped in
+DistributedDataParallel (the target pass accumulates under ``no_sync``), the
+discriminator's gradients are averaged by hand, loss normalisers are summed over
+processes, so N processes make the step one process makes with the global batch.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import os
+import random
+import time
+from contextlib import nullcontext
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+import torch.nn as nn
+
+from ..config import TrackerConfig, to_dict
+from ..errors import TdaError
+from ..models.checkpoint import atomic_write, save_checkpoint
+from ..models.discriminator import Discriminator
+from ..models.network import TCTrackNet
+from .config import TrainConfig
+from .losses import tracking_loss
+from .schedule import discriminator_lr, tracker_lr_factor
+
+
+class _GradReverse(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, x, weight):
+        ctx.weight = weight
+        return x.view_as(x)
+
+    @staticmethod
+    def backward(ctx, grad):
+        return grad * ctx.weight, None
+
+
+def _dist_info() -> tuple[int, int, int]:
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    local = int(os.environ.get("LOCAL_RANK", "0"))
+    return rank, world, local
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % (2 ** 32))
+    torch.manual_seed(seed)
+
+
+def _collate(samples):
+    return {k: torch.stack([s[k] for s in samples]) for k in samples[0]}
+
+
+class Trainer:
+    def __init__(self, cfg: TrainConfig, device: str | None = None, resume: bool = False, progress: bool = True,
+                 sets: dict | None = None):
+        """``sets`` ({"source": [...], "target": [...]}) replaces the readers built from
+        ``cfg.data`` (tests pass small in-memory sets)."""
+        self.cfg = cfg
+        self.rank, self.world, local = _dist_info()
+        if self.world > 1 and not dist.is_initialized():
+            backend = "nccl" if torch.cuda.is_available() and device != "cpu" else "gloo"
+            dist.init_process_group(backend)
+        if device in (None, "", "auto"):
+            device = f"cuda:{local}" if torch.cuda.is_available() else "cpu"
+        elif device == "cuda" and self.world > 1:
+            device = f"cuda:{local}"
+        if str(device).startswith("cuda") and not torch.cuda.is_available():
+            raise TdaError("--device cuda: CUDA is not available")
+        self.device = torch.device(device)
+        if self.device.type == "cuda":
+            torch.cuda.set_device(self.device)
+        self.main = self.rank == 0
+        self.progress = progress and self.main
+        self.out = Path(cfg.out)
+        seed_everything(cfg.seed)
+
+        opt = cfg.optim
+        if opt.batch_size % (self.world * opt.accumulate):
+            raise TdaError(f"optim.batch_size {opt.batch_size} must divide by processes x accumulate "
+                           f"({self.world} x {opt.accumulate})")
+        self.micro = opt.batch_size // (self.world * opt.accumulate)
+
+        self.model = TCTrackNet(cfg.model).to(self.device)
+        if cfg.pretrained:
+            self._load_pretrained(cfg.pretrained)
+        self.geo = self.model.geometry
+        if self.world > 1 and self.device.type == "cuda" and opt.sync_bn:
+            self.model = nn.SyncBatchNorm.convert_sync_batchnorm(self.model)
+
+        self.sets = sets if sets is not None else self._open_sets()
+        self.da = cfg.da.enabled and bool(self.sets.get("target"))
+        self.streams = {"memory": ["memory"], "features": ["similarity"], "both": ["memory", "similarity"]}[cfg.da.align]
+        self.discs = nn.ModuleDict()
+        if self.da:
+            for s in self.streams:
+                self.discs[s] = Discriminator(cfg.model.d_model, cfg.da.discriminator).to(self.device)
+        self.d_opt = None
+        if self.da:
+            self.d_opt = torch.optim.Adam(self.discs.parameters(), lr=cfg.da.d_lr, betas=tuple(cfg.da.d_betas))
+        self.start_epoch = 0
+        self.opt = None
+        self.ddp = None
+        self._resume_opt_state = None
+        if resume:
+            self._resume()
+
+    # ------------------------------------------------------------------ data
+    def _open_sets(self) -> dict:
+        from ..data.train_sets import open_train_set
+
+        out = {}
+        for domain in ("source", "target"):
+            specs = getattr(self.cfg.data, domain)
+            sets = []
+            for spec in specs:
+                if not spec.root:
+                    raise TdaError(f"data.{domain}: a dataset has no root")
+                sets.append(open_train_set(spec.kind, spec.root, spec.anno, spec.dataset or None))
+            out[domain] = sets
+        if not out["source"]:
+            raise TdaError("data.source is empty: training needs labelled source data")
+        return out
+
+    def _loader(self, domain: str, epoch: int):
+        from ..data.sampler import TrackingSamples
+
+        cfg = self.cfg
+        specs = getattr(cfg.data, domain)
+        num_use = [s.num_use for s in specs] if len(specs) == len(self.sets[domain]) else None
+        length = cfg.optim.iters_per_epoch * cfg.optim.batch_size
+        ds = TrackingSamples(self.sets[domain], self.geo, length, cfg.data.num_prev, cfg.data.frame_range,
+                             cfg.data.template, cfg.data.search, seed=cfg.seed, domain=0 if domain == "source" else 1,
+                             legacy_positive=cfg.data.legacy_positive, num_use=num_use)
+        ds.set_epoch(epoch)
+        # this process's share of each global batch, in order
+        idx = [i for i in range(length) if (i // self.micro) % self.world == self.rank]
+        sub = torch.utils.data.Subset(ds, idx)
+        return torch.utils.data.DataLoader(sub, batch_size=self.micro, shuffle=False, num_workers=cfg.data.workers,
+                                           collate_fn=_collate, drop_last=True,
+                                           pin_memory=self.device.type == "cuda")
+
+    # ------------------------------------------------------------------ weights
+    def _load_pretrained(self, path: str) -> None:
+        from ..models.checkpoint import (_read_raw, check_state_dict, convert_official_state_dict, load_checkpoint)
+
+        raw = _read_raw(Path(path))
+        if isinstance(raw, dict) and raw.get("format") == "tdatrack-checkpoint":
+            state, _, _ = load_checkpoint(path)
+        else:
+            state = convert_official_state_dict(raw, path)
+        check_state_dict(self.model.state_dict(), state, path)
+        self.model.load_state_dict(state)
+
+    @property
+    def net(self) -> TCTrackNet:
+        return self.model
+
+    # ------------------------------------------------------------------ phases
+    def _frozen(self, epoch: int) -> tuple[set[str], set[str]]:
+        """(frozen parameter names, names of modules whose BN runs in eval mode)."""
+        cfg = self.cfg.optim
+        frozen = {n for n, _ in self.model.named_parameters() if n.startswith(("backbone.block1.", "backbone.block2."))}
+        bn_eval = {"backbone.block1", "backbone.block2"}
+        if epoch < cfg.freeze_epochs:
+            frozen |= {n for n, _ in self.model.named_parameters()
+                       if n.startswith("backbone.") or n.startswith("grader.transformer.encoder.")}
+            bn_eval.add("backbone")
+        else:
+            layers = tuple(f"backbone.{l}." for l in cfg.train_layers)
+            frozen |= {n for n, _ in self.model.named_parameters() if n.startswith("backbone.") and not n.startswith(layers)}
+            bn_eval |= {f"backbone.{n}" for n, _ in self.model.backbone.named_children() if n not in cfg.train_layers}
+        return frozen, bn_eval
+
+    def _set_mode(self, epoch: int) -> None:
+        frozen, bn_eval = self._frozen(epoch)
+        for n, p in self.model.named_parameters():
+            p.requires_grad_(n not in frozen)  # really frozen: no gradient is computed or kept
+            if n in frozen:
+                p.grad = None
+        self.model.train()
+        for name, m in self.model.named_modules():
+            if isinstance(m, nn.modules.batchnorm._BatchNorm):
+                if self.cfg.optim.freeze_bn or any(name == b or name.startswith(b + ".") for b in bn_eval):
+                    m.eval()
+        self.discs.train()
+
+    def _build_optimizer(self, epoch: int) -> None:
+        cfg = self.cfg.optim
+        groups = {"backbone": [], "encoder": [], "head": []}
+        for n, p in self.model.named_parameters():
+            if not p.requires_grad:
+                continue
+            key = "backbone" if n.startswith("backbone.") else "encoder" if n.startswith("grader.transformer.encoder.") else "head"
+            groups[key].append(p)
+        base = {"backbone": cfg.base_lr * cfg.backbone_lr_mult, "encoder": cfg.encoder_lr, "head": cfg.base_lr}
+        param_groups = [{"params": ps, "name": k, "initial_lr": base[k], "lr": base[k]} for k, ps in groups.items() if ps]
+        self.opt = torch.optim.SGD(param_groups, lr=cfg.base_lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
+        if self.world > 1:
+            from torch.nn.parallel import DistributedDataParallel as DDP
+
+            ids = [self.device.index] if self.device.type == "cuda" else None
+            self.ddp = DDP(self.model, device_ids=ids)
+        else:
+            self.ddp = self.model
+
+    def _set_lr(self, epoch: int) -> dict[str, float]:
+        cfg = self.cfg.optim
+        f = tracker_lr_factor(epoch, cfg.epochs, cfg.warmup_epochs, cfg.warmup_start, cfg.lr_end)
+        lrs = {}
+        for g in self.opt.param_groups:
+            g["lr"] = g["initial_lr"] * f
+            lrs[f"lr_{g['name']}"] = g["lr"]
+        if self.d_opt is not None:
+            dlr = discriminator_lr(self.cfg.da.d_lr, epoch, cfg.epochs, self.cfg.da.d_poly)
+            for g in self.d_opt.param_groups:
+                g["lr"] = dlr
+            lrs["lr_disc"] = dlr
+        return lrs
+
+    # ------------------------------------------------------------------ one step
+    def _to(self, batch: dict) -> dict:
+        return {k: v.to(self.device, non_blocking=True) for k, v in batch.items()}
+
+    def _autocast(self):
+        if self.cfg.optim.amp and self.device.type == "cuda":
+            return torch.autocast("cuda", dtype=torch.bfloat16)
+        return nullcontext()
+
+    def _d_scores(self, stream: str, maps: torch.Tensor, legacy_reverse: bool = False) -> torch.Tensor:
+        if legacy_reverse:
+            maps = _GradReverse.apply(maps, -0.1)
+        return self.discs[stream](maps.float())
+
+    def _ls(self, scores: torch.Tensor, label: float) -> torch.Tensor:
+        if self.cfg.da.legacy_grl:
+            return (scores.sum() / 5 - label) ** 2
+        return ((scores - label) ** 2).mean()
+
+    def step(self, source: dict, target: dict | None, last_micro: bool = True) -> dict[str, float]:
+        """Forward/backward one micro-batch (gradients accumulate); returns loss values."""
+        cfg = self.cfg
+        logs: dict[str, float] = {}
+        sync = self.ddp.no_sync if (self.world > 1 and hasattr(self.ddp, "no_sync")) else nullcontext
+        maps_t = None
+        d_params = list(self.discs.parameters())
+        if target is not None and self.da:
+            with sync():  # target pass: gradients accumulate locally, synced with the source pass
+                with self._autocast():
+                    out_t = self.ddp(target["template"], target["search"])
+                for p in d_params:  # D is frozen in the tracker's adversarial step
+                    p.requires_grad_(False)
+                adv = 0.0
+                for s in self.streams:
+                    # the target should look like the source (label 0); legacy adds the -0.1 GRL
+                    scores = self._d_scores(s, out_t[s], legacy_reverse=cfg.da.legacy_grl)
+                    adv = adv + self._ls(scores, 0.0)
+                for p in d_params:
+                    p.requires_grad_(True)
+                g_loss = cfg.da.adv_weight * adv
+                if cfg.da.target_loss_weight > 0:
+                    lt = tracking_loss(out_t, target, self.geo, cfg.loss)
+                    g_loss = g_loss + cfg.da.target_loss_weight * lt["total"]
+                    logs["target_total"] = float(lt["total"])
+                (g_loss / cfg.optim.accumulate).backward()
+                logs["adv"] = float(adv.detach()) if torch.is_tensor(adv) else float(adv)
+            maps_t = {s: out_t[s].detach() for s in self.streams}
+        ctx = nullcontext() if last_micro else sync()
+        with ctx:
+            with self._autocast():
+                out_s = self.ddp(source["template"], source["search"])
+            losses = tracking_loss(out_s, source, self.geo, cfg.loss)
+            (losses["total"] / cfg.optim.accumulate).backward()
+        for k, v in losses.items():
+            logs[k] = float(v.detach())
+        if maps_t is not None:
+            d_loss = 0.0
+            for s in self.streams:
+                ps = self._d_scores(s, out_s[s].detach())
+                pt = self._d_scores(s, maps_t[s])
+                d_loss = d_loss + cfg.da.adv_weight * (self._ls(ps, 0.0) + self._ls(pt, 1.0))
+                # accuracy per domain and per time step (score < 0.5: "source")
+                acc_s = (ps.detach() < 0.5).float().mean(0)
+                acc_t = (pt.detach() >= 0.5).float().mean(0)
+                for t in range(acc_s.shape[0]):
+                    logs[f"dacc_{s}_src_t{t}"] = float(acc_s[t])
+                    logs[f"dacc_{s}_tgt_t{t}"] = float(acc_t[t])
+            (d_loss / cfg.optim.accumulate).backward()
+            logs["d_loss"] = float(d_loss.detach())
+        return logs
+
+    def _allreduce_grads(self, params) -> None:
+        if self.world <= 1:
+            return
+        grads = [p.grad for p in params if p.grad is not None]
+        if not grads:
+            return
+        flat = torch.cat([g.flatten() for g in grads])
+        dist.all_reduce(flat)
+        flat /= self.world
+        i = 0
+        for g in grads:
+            n = g.numel()
+            g.copy_(flat[i:i + n].view_as(g))
+            i += n
+
+    def optimizer_step(self, logs: dict) -> bool:
+        """Clip and step when every loss is finite and below ``optim.max_loss``."""
+        cfg = self.cfg.optim
+        total = logs.get("total", float("nan"))
+        ok = math.isfinite(total) and total <= cfg.max_loss and all(
+            math.isfinite(v) for k, v in logs.items() if not k.startswith("dacc"))
+        if self.world > 1:
+            flag = torch.tensor([1.0 if ok else 0.0], device=self.device)
+            dist.all_reduce(flag, op=dist.ReduceOp.MIN)
+            ok = bool(flag.item() > 0)
+        params = [p for g in self.opt.param_groups for p in g["params"]]
+        if ok:
+            torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+            self.opt.step()
+        self.opt.zero_grad(set_to_none=True)
+        if self.d_opt is not None:
+            d_params = [p for p in self.discs.parameters() if p.grad is not None]
+            if ok and d_params:
+                self._allreduce_grads(d_params)
+                torch.nn.utils.clip_grad_norm_(d_params, cfg.grad_clip)
+                self.d_opt.step()
+            self.d_opt.zero_grad(set_to_none=True)
+        return ok
+
+    # ------------------------------------------------------------------ checkpoints
+    def _state(self, epoch: int) -> dict:
+        return {
+            "format": "tdatrack-train", "epoch": epoch, "config": to_dict(self.cfg),
+            "model": {k: v.detach().cpu() for k, v in self.model.state_dict().items()},
+            "discriminators": {k: v.detach().cpu() for k, v in self.discs.state_dict().items()},
+            "optimizer": self.opt.state_dict() if self.opt is not None else {},
+            "d_optimizer": self.d_opt.state_dict() if self.d_opt is not None else {},
+            "torch_rng": torch.get_rng_state(),
+        }
+
+    def save(self, epoch: int) -> Path:
+        """Both networks after ``epoch`` (1-based count of finished epochs), and a tracking checkpoint."""
+        if not self.main:
+            return self.out / f"checkpoint_e{epoch}.pt"
+        self.out.mkdir(parents=True, exist_ok=True)
+        state = self._state(epoch)
+        path = self.out / f"checkpoint_e{epoch}.pt"
+        atomic_write(path, lambda tmp: torch.save(state, tmp))
+        atomic_write(self.out / "last.pt", lambda tmp: torch.save(state, tmp))
+        tcfg = TrackerConfig(model=self.cfg.model, track=self.cfg.track)
+        model_state = {k.replace("module.", ""): v for k, v in state["model"].items()}
+        save_checkpoint(self.out / "model.pt", model_state, tcfg,
+                        {"epoch": epoch, "trained_with": "tdatrack train", "da": self.da,
+                         "discriminator": self.cfg.da.discriminator.kind if self.da else None,
+                         "align": self.cfg.da.align if self.da else None})
+        return path
+
+    def _resume(self) -> None:
+        path = self.out / "last.pt"
+        if not path.is_file():
+            raise TdaError(f"--resume: no checkpoint in {self.out} (expected last.pt)")
+        try:
+            state = torch.load(str(path), map_location="cpu", weights_only=True)
+        except Exception as exc:
+            raise TdaError(f"cannot read {path}: {str(exc).splitlines()[0][:120]}") from None
+        if state.get("format") != "tdatrack-train":
+            raise TdaError(f"{path} is not a tdatrack training checkpoint")
+        self.model.load_state_dict(state["model"])
+        if self.da and state.get("discriminators"):
+            self.discs.load_state_dict(state["discriminators"])
+            if state.get("d_optimizer"):
+                self.d_opt.load_state_dict(state["d_optimizer"])
+        self.start_epoch = int(state["epoch"])
+        self._resume_opt_state = state.get("optimizer") or None
+        torch.set_rng_state(state["torch_rng"])
+
+    # ------------------------------------------------------------------ loop
+    def train(self, log=print, stop_after: int | None = None) -> Path:
+        """Train to the end (or stop after epoch ``stop_after``, as an interrupted run would)."""
+        from tqdm import tqdm
+
+        cfg = self.cfg
+        opt = cfg.optim
+        if self.main:
+            self.out.mkdir(parents=True, exist_ok=True)
+        csv_path = self.out / "log.csv"
+        writer = None
+        tb = None
+        if self.main:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+
+                tb = SummaryWriter(str(self.out / "tb"))
+            except Exception:  # TensorBoard is optional
+                tb = None
+        last = None
+        end = opt.epochs if stop_after is None else min(opt.epochs, stop_after)
+        for epoch in range(self.start_epoch, end):
+            self._set_mode(epoch)
+            rebuild = self.opt is None or epoch == opt.freeze_epochs
+            if rebuild:
+                self._build_optimizer(epoch)
+                # a resume inside a phase continues its momentum; the phase change resets it
+                if self._resume_opt_state is not None and epoch != opt.freeze_epochs:
+                    self.opt.load_state_dict(self._resume_opt_state)
+                self._resume_opt_state = None
+            lrs = self._set_lr(epoch)
+            src_iter = iter(self._loader("source", epoch))
+            tgt_iter = iter(self._loader("target", epoch)) if self.da else None
+            bar = tqdm(range(opt.iters_per_epoch), desc=f"epoch {epoch + 1}/{opt.epochs}", disable=not self.progress,
+                       leave=False)
+            t0 = time.perf_counter()
+            skipped = 0
+            for it in bar:
+                logs: dict[str, float] = {}
+                for micro in range(opt.accumulate):
+                    s = self._to(next(src_iter))
+                    t = self._to(next(tgt_iter)) if tgt_iter is not None else None
+                    step_logs = self.step(s, t, last_micro=micro == opt.accumulate - 1)
+                    for k, v in step_logs.items():
+                        logs[k] = logs.get(k, 0.0) + v / opt.accumulate
+                if not self.optimizer_step(logs):
+                    skipped += 1
+                bar.set_postfix({k: f"{logs[k]:.3f}" for k in ("total", "adv", "d_loss") if k in logs})
+                if self.main and (it % cfg.log_every == 0 or it == opt.iters_per_epoch - 1):
+                    row = {"epoch": epoch + 1, "iter": it + 1, "time": round(time.perf_counter() - t0, 3), **lrs, **logs}
+                    if writer is None:
+                        new = not csv_path.exists()
+                        fh = open(csv_path, "a", newline="")
+                        writer = csv.DictWriter(fh, fieldnames=list(row), extrasaction="ignore")
+                        if new:
+                            writer.writeheader()
+                    writer.writerow(row)
+                    fh.flush()
+                    if tb is not None:
+                        step = epoch * opt.iters_per_epoch + it
+                        for k, v in row.items():
+                            if k not in ("epoch", "iter"):
+                                tb.add_scalar(k, v, step)
+            bar.close()
+            if self.main:
+                msg = (f"epoch {epoch + 1}/{opt.epochs}: loss {logs.get('total', float('nan')):.4f}"
+                       + (f", adv {logs['adv']:.4f}, D {logs['d_loss']:.4f}" if "adv" in logs else "")
+                       + f", {time.perf_counter() - t0:.0f} s" + (f", {skipped} steps skipped" if skipped else ""))
+                log(msg)
+            if (epoch + 1) % cfg.checkpoint_every == 0 or epoch + 1 == opt.epochs:
+                last = self.save(epoch + 1)  # the last epoch included
+        if writer is not None:
+            fh.close()
+        if tb is not None:
+            tb.close()
+        if self.world > 1:
+            dist.barrier()
+        return last if last is not None else self.out / "last.pt"

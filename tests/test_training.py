@@ -1,0 +1,317 @@
+import copy
+import os
+import socket
+
+import numpy as np
+import pytest
+import torch
+
+from helpers import tiny_config
+from tdatrack.data.sampler import SampleDraw, TrackingSamples
+from tdatrack.data.train_sets import Track, TrainSet, Video
+from tdatrack.errors import TdaError
+from tdatrack.geometry import Geometry
+from tdatrack.models.discriminator import Discriminator, DiscriminatorConfig
+from tdatrack.train.config import TrainConfig, load_train_config
+from tdatrack.train.engine import Trainer
+from tdatrack.train.labels import make_labels
+from tdatrack.train.schedule import discriminator_lr, tracker_lr_factor
+
+
+class BlobSet(TrainSet):
+    """In-memory 511 crops: a bright ellipse on textured ground, dimmed for night."""
+
+    def __init__(self, n_videos=2, n_frames=12, night=False, seed=0):
+        rng = np.random.default_rng(seed)
+        self.name = "night" if night else "day"
+        self.images = {}
+        self.videos = []
+        for v in range(n_videos):
+            frames, boxes = [], []
+            for f in range(n_frames):
+                img = rng.integers(60, 120, (511, 511, 3)).astype(np.uint8)
+                w, h = 60 + 5 * np.sin(f), 40 + 3 * np.cos(f)
+                c = 255
+                img[int(c - h / 2):int(c + h / 2), int(c - w / 2):int(c + w / 2)] = (40, 200, 230)
+                if night:
+                    img = (img * 0.15).astype(np.uint8)
+                self.images[(v, f)] = img
+                frames.append(f"{f:06d}")
+                boxes.append([c - w / 2, c - h / 2, c + w / 2, c + h / 2])
+            self.videos.append(Video(f"v{v}", {"00": Track(frames, np.array(boxes))}))
+
+    def crop(self, video, track, index):
+        v = int(video.name[1:])
+        return self.images[(v, index)], video.tracks[track].boxes[index]
+
+
+def small_cfg(out, da=True, kind="tc", align="both", **optim):
+    cfg = TrainConfig(model=tiny_config())
+    cfg.out = str(out)
+    cfg.data.workers = 0
+    cfg.data.frame_range = 5
+    cfg.optim.epochs = 2
+    cfg.optim.iters_per_epoch = 2
+    cfg.optim.batch_size = 2
+    cfg.optim.freeze_epochs = 1
+    cfg.optim.warmup_epochs = 1
+    cfg.optim.amp = False
+    for k, v in optim.items():
+        setattr(cfg.optim, k, v)
+    cfg.da.enabled = da
+    cfg.da.align = align
+    cfg.da.discriminator = DiscriminatorConfig(kind=kind, dim=16, depth=1, heads=2, upsample=8, patch=4)
+    cfg.log_every = 1
+    return cfg
+
+
+def sets():
+    return {"source": [BlobSet(seed=1)], "target": [BlobSet(night=True, seed=2)]}
+
+
+# ------------------------------------------------------------------ labels and schedule
+
+def test_labels_of_a_centred_box():
+    geo = Geometry.from_config(tiny_config())  # 5x5 grid, offset 47, stride 16, centre 79
+    box = (65, 65, 97, 97)  # spans cells 1..3 on both axes: the span centre is cell 2
+    lab = make_labels(box, geo, np.random.default_rng(0))
+    cls = lab["label_cls"][0]
+    assert cls[2, 2] == 1  # the centre cell is positive
+    assert lab["label_cen"][0, 2, 2] == pytest.approx(1.0)
+    # d at (2, 3): ((3 - 2) / 1.5)^2 = 4/9 → soft centre 5/9
+    assert lab["label_cen"][0, 2, 3] == pytest.approx(5 / 9, abs=1e-6)
+    # regression target at the centre cell (79, 79): l = t = 14, r = b = 18, in tanh space
+    assert np.allclose(lab["label_loc"][:, 2, 2], np.tanh(np.array([14, 18, 14, 18]) / geo.scale), atol=1e-6)
+    assert lab["weight_loc"][0, 2, 2] == pytest.approx(1.0)
+    assert (cls[0, :] <= 0).all()  # far cells are never positive
+
+
+def test_positive_rule_fixed_versus_legacy():
+    geo = Geometry.from_config(tiny_config())
+    # a box spanning cells 1..2 in x: the span centre (1.5) is no cell, so the official
+    # exact-equality rule finds no positive at all
+    box = (47 + 16 * 1 + 2, 47 + 16 * 1 + 2, 47 + 16 * 2 + 2, 47 + 16 * 2 + 2)
+    fixed = make_labels(box, geo, np.random.default_rng(0))["label_cls"]
+    legacy = make_labels(box, geo, np.random.default_rng(0), legacy_positive=True)["label_cls"]
+    assert (fixed == 1).sum() > 0 and (legacy == 1).sum() == 0
+
+
+def test_paper_learning_rate_schedule():
+    f = [tracker_lr_factor(e, 25, 5, 0.2, 0.01) for e in range(25)]
+    assert 0.001 * f[0] == pytest.approx(2e-4)
+    assert 0.001 * f[5] == pytest.approx(1e-3)
+    assert 0.001 * f[10] == pytest.approx(2.98e-4, rel=2e-3)
+    assert 0.001 * f[24] == pytest.approx(1e-5)
+    assert 0.0015 * f[1] == pytest.approx(0.000414, rel=2e-3)
+    assert discriminator_lr(0.005, 10, 25, 0.8) == pytest.approx(3.32e-3, rel=2e-3)
+    assert discriminator_lr(0.005, 24, 25, 0.8) == pytest.approx(3.8e-4, rel=3e-2)
+
+
+def test_previous_frames_come_from_the_search_range():
+    draw = SampleDraw(frame_range=10, num_prev=3)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        t, prev, x = draw.frames(300, rng)
+        assert abs(x - t) <= 10
+        assert all(p <= x for p in prev) and prev == sorted(prev)
+        assert all(abs(p - t) <= 10 for p in prev)  # the official bug drew them from the whole track
+        if x > max(0, t - 10):
+            assert prev[-1] == x - 1
+
+
+def test_samples_share_one_geometric_draw_and_are_reproducible():
+    geo = Geometry.from_config(tiny_config())
+    ds = TrackingSamples([BlobSet()], geo, 8, num_prev=3, frame_range=5, seed=3)
+    a, b = ds[4], ds[4]
+    assert torch.equal(a["search"], b["search"]) and torch.equal(a["label_cls"], b["label_cls"])
+    assert a["search"].shape == (4, 3, geo.instance_size, geo.instance_size)
+    ds.set_epoch(1)
+    assert not torch.equal(ds[4]["search"], a["search"])
+
+
+# ------------------------------------------------------------------ discriminator
+
+def _sensitive(module):
+    g = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        for p in module.parameters():
+            if p.dim() > 1:
+                p.copy_(torch.randn(p.shape, generator=g) / p[0].numel() ** 0.5)
+    return module.eval()
+
+
+@pytest.mark.parametrize("kind", ["tc", "plain"])
+def test_discriminator_at_frame_t_sees_only_t_and_t_minus_1(kind):
+    torch.manual_seed(0)
+    d = _sensitive(Discriminator(8, DiscriminatorConfig(kind=kind, dim=16, depth=2, heads=2, upsample=8, patch=4)))
+    x = torch.randn(2, 5, 8, 5, 5)
+    y = d(x)
+    for t in range(5):
+        for other in range(5):
+            allowed = other in (t, t - 1) if kind == "tc" else other == t
+            x2 = x.clone()
+            x2[:, other] += torch.randn_like(x2[:, other])
+            changed = not torch.allclose(y[:, t], d(x2)[:, t], atol=1e-6)
+            assert changed == allowed, (kind, t, other)
+
+
+def test_official_chaining_is_causal_but_wider():
+    torch.manual_seed(0)
+    d = _sensitive(Discriminator(8, DiscriminatorConfig(dim=16, depth=1, heads=2, upsample=8, patch=4,
+                                                        strict_pairs=False)))
+    x = torch.randn(1, 6, 8, 5, 5)
+    y = d(x)
+    x2 = x.clone()
+    x2[:, 5] += torch.randn_like(x2[:, 5])  # the future never matters
+    assert torch.allclose(y[:, :5], d(x2)[:, :5], atol=1e-6)
+    x3 = x.clone()
+    x3[:, 3] += torch.randn_like(x3[:, 3])  # two frames back does: the adaptor reads mixed tokens
+    assert not torch.allclose(y[:, 5], d(x3)[:, 5], atol=1e-6)
+
+
+def test_tc_discriminator_has_the_papers_size():
+    assert sum(p.numel() for p in Discriminator(192).parameters()) == 2_506_371
+
+
+# ------------------------------------------------------------------ training steps
+
+def _fixed_batch(trainer, domain):
+    loader = trainer._loader(domain, 0)
+    return trainer._to(next(iter(loader)))
+
+
+@pytest.mark.parametrize("mode", ["baseline", "tc", "plain", "legacy"])
+def test_steps_change_the_weights_and_lower_the_loss(tmp_path, mode):
+    cfg = small_cfg(tmp_path, da=mode != "baseline", kind="plain" if mode == "plain" else "tc",
+                    freeze_epochs=0, batch_size=4)
+    cfg.optim.base_lr = 0.005
+    cfg.da.legacy_grl = mode == "legacy"
+    tr = Trainer(cfg, device="cpu", sets=sets(), progress=False)
+    tr._set_mode(1)
+    tr._build_optimizer(1)
+    s, t = _fixed_batch(tr, "source"), _fixed_batch(tr, "target") if mode != "baseline" else None
+    before = copy.deepcopy(tr.model.state_dict())
+    d_before = copy.deepcopy(tr.discs.state_dict())
+    losses = []
+    for _ in range(6):
+        logs = tr.step(s, t)
+        losses.append(logs["total"])
+        assert tr.optimizer_step(logs)
+    changed = [k for k, v in tr.model.state_dict().items() if not torch.equal(v, before[k])]
+    assert any("grader.cls1" in k for k in changed) and any("encoder" in k for k in changed)
+    assert losses[-1] < losses[0]
+    if mode != "baseline":
+        assert "adv" in logs and "d_loss" in logs
+        assert any(not torch.equal(v, d_before[k]) for k, v in tr.discs.state_dict().items())
+
+
+def test_frozen_parts_get_no_gradient(tmp_path):
+    cfg = small_cfg(tmp_path, freeze_epochs=5)
+    tr = Trainer(cfg, device="cpu", sets=sets(), progress=False)
+    tr._set_mode(0)
+    tr._build_optimizer(0)
+    logs = tr.step(_fixed_batch(tr, "source"), _fixed_batch(tr, "target"))
+    for n, p in tr.model.named_parameters():
+        frozen = n.startswith("backbone.") or n.startswith("grader.transformer.encoder.")
+        if frozen:
+            assert p.grad is None and not p.requires_grad, n
+    assert tr.model.grader.cls1.weight.grad is not None
+    opt_params = {id(p) for g in tr.opt.param_groups for p in g["params"]}
+    assert id(tr.model.backbone.block3[0].weight) not in opt_params
+    assert all(not m.training for m in tr.model.backbone.modules() if isinstance(m, torch.nn.BatchNorm2d))
+    tr.optimizer_step(logs)
+    # block1 and block2 stay frozen after the unfreeze epoch, block3 trains
+    tr._set_mode(5)
+    assert not tr.model.backbone.block1[0].weight.requires_grad
+    assert tr.model.backbone.block3[0].weight.requires_grad
+
+
+def test_resume_gives_the_same_weights(tmp_path):
+    full = small_cfg(tmp_path / "full", epochs=3)
+    Trainer(full, device="cpu", sets=sets(), progress=False).train(log=lambda *_: None)
+    part = small_cfg(tmp_path / "part", epochs=3)
+    tr = Trainer(part, device="cpu", sets=sets(), progress=False)
+    tr.train(log=lambda *_: None, stop_after=2)  # as a run killed after epoch 2
+    tr2 = Trainer(part, device="cpu", sets=sets(), resume=True, progress=False)
+    assert tr2.start_epoch == 2
+    tr2.train(log=lambda *_: None)
+    a = torch.load(tmp_path / "full" / "last.pt", weights_only=True)
+    b = torch.load(tmp_path / "part" / "last.pt", weights_only=True)
+    for k in a["model"]:
+        assert torch.equal(a["model"][k], b["model"][k]), k
+    for k in a["discriminators"]:
+        assert torch.equal(a["discriminators"][k], b["discriminators"][k]), k
+    # the final epoch is checkpointed, and as a tracking checkpoint too
+    assert (tmp_path / "full" / "checkpoint_e3.pt").is_file() and (tmp_path / "full" / "model.pt").is_file()
+    from tdatrack.tracking.tracker import Tracker
+
+    Tracker.from_checkpoint(tmp_path / "full" / "model.pt", device="cpu")
+
+
+def _free_port():
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def _ddp_worker(rank, world, port, out, result):
+    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world),
+                      LOCAL_RANK=str(rank))
+    torch.set_num_threads(1)
+    cfg = small_cfg(out, freeze_epochs=0, batch_size=4, freeze_bn=True)
+    tr = Trainer(cfg, device="cpu", sets=sets(), progress=False)
+    tr._set_mode(1)
+    tr._build_optimizer(1)
+    logs = tr.step(tr._to(next(iter(tr._loader("source", 0)))), tr._to(next(iter(tr._loader("target", 0)))))
+    tr.optimizer_step(logs)
+    if rank == 0:
+        torch.save(tr.model.state_dict(), result)
+    import torch.distributed as dist
+
+    dist.barrier()
+    dist.destroy_process_group()
+
+
+def test_ddp_two_processes_make_the_single_process_step(tmp_path):
+    import torch.multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    port = _free_port()
+    result = str(tmp_path / "ddp_state.pt")
+    procs = [ctx.Process(target=_ddp_worker, args=(r, 2, port, str(tmp_path / "ddp"), result)) for r in range(2)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(timeout=300)
+        assert p.exitcode == 0
+    ddp_state = torch.load(result, weights_only=True)
+    cfg = small_cfg(tmp_path / "one", freeze_epochs=0, batch_size=4, freeze_bn=True)
+    tr = Trainer(cfg, device="cpu", sets=sets(), progress=False)
+    tr._set_mode(1)
+    tr._build_optimizer(1)
+    logs = tr.step(_fixed_batch(tr, "source"), _fixed_batch(tr, "target"))
+    tr.optimizer_step(logs)
+    for k, v in tr.model.state_dict().items():
+        assert torch.allclose(v.float(), ddp_state[k].float(), atol=1e-5), k
+
+
+# ------------------------------------------------------------------ bad input
+
+def test_bad_training_input(tmp_path):
+    with pytest.raises(TdaError, match="unknown preset"):
+        load_train_config("no-such-preset")
+    with pytest.raises(TdaError, match="unknown key"):
+        load_train_config("cpu-tiny", ["optim.lr_typo=3"])
+    cfg = load_train_config("cpu-tiny", [f"data.source.0.root={tmp_path / 'missing'}", f"out={tmp_path}"])
+    with pytest.raises(TdaError, match="not found"):
+        Trainer(cfg, device="cpu", progress=False)
+    empty = BlobSet()
+    for v in empty.videos:
+        v.tracks["00"].boxes[:] = 0
+    from tdatrack.data.train_sets import _clean_tracks
+
+    with pytest.raises(TdaError, match="no usable track"):
+        _clean_tracks(empty.videos, "empty")
+    assert load_train_config("paper").optim.epochs == 25
