@@ -1,0 +1,6 @@
+# The shipped `baseline-tiny` model: the same network, data and budget as tda-tiny,
+# day data only (no domain adaptation).
+base: tda-tiny
+da:
+  enabled: false
+out: runs/baseline-tiny
