@@ -1,0 +1,93 @@
+"""The ablation of the paper's Table III on synthetic night test scenes, same budget per row.
+
+    python benchmarks/ablation.py --train-day data/synth-train/day --mined data/mined/crop511 \
+        --test data/synth-test --seeds 1 2 3 [--preset cpu-tiny] [key=value ...]
+
+Rows: Baseline (day only); +OM (mined night data, similarity features F_t aligned
+against the plain discriminator); +OM+TC (temporal contexts too, plain
+discriminator); TDA (both, temporal-consistent discriminator). Each row is trained
+with every seed, tested on the night and day renderings of the test scenes with
+`tdatrack test`, scored with `tdatrack eval` (tda protocol); the table (mean and
+spread over seeds, training time) goes to stdout and to benchmarks/ablation.md.
+Runs resume: a finished run or result is not redone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROWS = {
+    "Baseline": ["da.enabled=false"],
+    "+OM": ["da.enabled=true", "da.align=features", "da.discriminator.kind=plain"],
+    "+OM+TC": ["da.enabled=true", "da.align=both", "da.discriminator.kind=plain"],
+    "TDA": ["da.enabled=true", "da.align=both", "da.discriminator.kind=tc"],
+}
+
+
+def sh(*args: str) -> None:
+    subprocess.run([sys.executable, "-m", "tdatrack", *args], check=True)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--train-day", required=True)
+    ap.add_argument("--mined", required=True, help="crop511 folder written by tdatrack mine")
+    ap.add_argument("--test", required=True, help="synth output with day/ and night/")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1])
+    ap.add_argument("--preset", default="cpu-tiny")
+    ap.add_argument("--work", default="runs/ablation")
+    ap.add_argument("--md", default=str(Path(__file__).with_name("ablation.md")))
+    ap.add_argument("overrides", nargs="*")
+    args = ap.parse_args()
+    work = Path(args.work)
+    scores: dict[str, dict[str, list[float]]] = {}
+    times: dict[str, list[float]] = {}
+    for row, extra in ROWS.items():
+        for seed in args.seeds:
+            tag = f"{row.replace('+', 'p')}-s{seed}"
+            out = work / tag
+            if not (out / "model.pt").is_file() or not (out / "done").is_file():
+                t0 = time.time()
+                sh("train", "--config", args.preset, f"data.source.0.root={args.train_day}",
+                   f"data.target.0.root={args.mined}", f"seed={seed}", f"out={out}", *extra, *args.overrides,
+                   *(["--resume"] if (out / "last.pt").is_file() else []))
+                (out / "done").write_text(f"{time.time() - t0:.0f}\n")
+            times.setdefault(row, []).append(float((out / "done").read_text()))
+            for domain in ("night", "day"):
+                res = work / "results" / domain
+                sh("test", "--checkpoint", str(out / "model.pt"), "--name", tag, "--root",
+                   f"{args.test}/{domain}", "--out", str(res))
+                js = work / f"{tag}-{domain}.json"
+                sh("eval", "--root", f"{args.test}/{domain}", "--results", str(res), "--trackers", tag,
+                   "--json", str(js))
+                r = json.loads(js.read_text())["trackers"][tag]
+                for m in ("success", "precision", "norm_precision"):
+                    scores.setdefault(row, {}).setdefault(f"{domain}_{m}", []).append(r[m])
+
+    def fmt(v):
+        return f"{statistics.mean(v):.3f}" + (f" ± {statistics.pstdev(v):.3f}" if len(v) > 1 else "")
+
+    base = statistics.mean(scores["Baseline"]["night_success"])
+    lines = ["| row | night success | night prec@20 | night norm. prec | day success | vs baseline (night success) | train time |",
+             "|---|---|---|---|---|---|---|"]
+    for row in ROWS:
+        s = scores[row]
+        rel = 100 * (statistics.mean(s["night_success"]) / base - 1) if base > 0 else float("nan")
+        lines.append(f"| {row} | {fmt(s['night_success'])} | {fmt(s['night_precision'])} | "
+                     f"{fmt(s['night_norm_precision'])} | {fmt(s['day_success'])} | {rel:+.1f}% | "
+                     f"{statistics.mean(times[row]) / 60:.0f} min |")
+    table = "\n".join(lines)
+    print(table)
+    cmd = " ".join(sys.argv)
+    Path(args.md).write_text(f"# Ablation (paper Table III) on synthetic night scenes\n\nCommand: `{cmd}`\n"
+                             f"Seeds: {args.seeds}; preset {args.preset}.\n\n{table}\n")
+
+
+if __name__ == "__main__":
+    main()
