@@ -116,3 +116,35 @@ def test_unknown_config_key_via_the_console_script(tmp_path):
 def test_console_entry_point_runs():
     r = subprocess.run([sys.executable, "-m", "tdatrack", "track", "--frames", "x"], capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr and r.stderr.startswith("error:")
+
+
+def test_visualize_two_models(ckpt, frames, tmp_path):
+    out = tmp_path / "vis"
+    assert main(["visualize", "--checkpoint", str(ckpt), "--checkpoint", str(ckpt), "--frames", str(frames),
+                 "--init", "40,30,21,21", "--out", str(out), "--max-frames", "3"]) == 0
+    pngs = sorted(out.glob("*.png"))
+    assert len(pngs) == 2 and (out / "panels.mp4").is_file()
+    img = cv2.imread(str(pngs[0]))
+    assert img.shape == (512, 768, 3)  # two models x (crop, response, Grad-CAM)
+
+
+def test_grad_cam_is_nonnegative_and_normalised():
+    import torch
+
+    from tdatrack.evaluation.visualize import explain_step
+
+    maxima = []
+    for seed in range(4):
+        net = random_net(seed=seed)
+        g = net.geometry
+        gen = torch.Generator().manual_seed(seed)
+        z = torch.rand((1, 3, g.exemplar_size, g.exemplar_size), generator=gen) * 50
+        x = torch.rand((1, 3, g.instance_size, g.instance_size), generator=gen) * 50
+        with torch.inference_mode():
+            state = net.init_state(net.template_features(z), x)
+        out, cam = explain_step(net, state, x)
+        assert cam.shape == (g.search_feat, g.search_feat) and out["cls"].shape[1] == 2
+        assert cam.min() >= 0 and cam.max() <= 1.0 + 1e-6
+        maxima.append(float(cam.max()))
+    # ReLU can leave an all-zero map; a normalised one peaks at 1
+    assert all(m == 0.0 or m == pytest.approx(1.0) for m in maxima) and max(maxima) == pytest.approx(1.0)
