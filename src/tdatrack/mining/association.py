@@ -1,0 +1,546 @@
+"""Association of per-frame detections into trajectories.
+
+Ours (``AssociationConfig()``) against the official recipe (``AssociationConfig.official()``,
+spec §6.2: ByteTrack with IoU on the last matched box, its Kalman filter propagated but never
+read):
+
+* two-stage ByteTrack matching: high-score detections against all tracks, then low-score ones
+  against the tracks still unmatched, then tentative tracks; birth from leftover high
+  detections, confirmation after ``min_hits`` matches, loss, removal after ``max_lost`` frames;
+* a constant-velocity Kalman filter on (cx, cy, w, h) whose prediction is what the detections
+  are matched against and whose posterior is the output box; measurement noise grows as the
+  detection score falls (a low-score night box moves the state less);
+* camera-motion compensation: a similarity transform fitted (RANSAC) to Lucas–Kanade flow of
+  background points; its change from the previous frame moves every track before matching —
+  a UAV's jerks move the whole image;
+* the fine cue in the spirit of NetTrack's points: a grid of points inside each track, carried
+  by pyramidal Lucas–Kanade (forward–backward checked) from frame to frame, and the fraction of
+  them inside a detection (times an area-ratio term) mixed into the similarity. CoTracker is
+  replaced by OpenCV's LK: no weights, ~1 ms a frame.
+
+All tracks live in arrays (structure of arrays): the Kalman steps, IoUs and point tests are a
+few numpy calls per frame whatever the number of tracks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .detectors import Detections
+
+TENTATIVE, TRACKED, LOST = 0, 1, 2
+
+
+@dataclass
+class AssociationConfig:
+    high_thresh: float = 0.45  # first-stage detections
+    low_thresh: float = 0.1  # second-stage floor (below: ignored)
+    new_track_thresh: float = 0.55  # a leftover high detection starts a track
+    match_thresh: float = 0.8  # max cost (1 - similarity) in stage 1
+    low_match_thresh: float = 0.5  # stage 2 (low-score detections, tracked tracks only)
+    unconfirmed_match_thresh: float = 0.7  # stage 3 (tentative tracks)
+    tentative_low: bool = True  # stage 3 also offers the leftover low-score detections
+    tentative_max_miss: int = 2  # frames a tentative track may go unmatched (ByteTrack: 0)
+    min_hits: int = 2  # matches before a track is confirmed (born on frame 1: at once)
+    max_lost: int = 30  # frames a lost track is kept for re-identification
+    fuse_score: bool = True  # stage-1 similarity x detection score (ByteTrack)
+    duplicate_iou: float = 0.85  # tracked/lost duplicates: the younger is removed
+    use_kalman: bool = True  # match against the KF prediction and output the KF posterior
+    use_points: bool = True  # the LK point cue
+    camera_motion: bool = True  # LK background flow → similarity transform of all tracks
+    point_weight: float = 0.5  # similarity = (1-w) IoU + w points, for tracks with points
+    grid: int = 3  # points per side inside each track (NetTrack: 3x3)
+    flow_side: int = 640  # LK runs on frames downscaled to this longest side
+    std_pos: float = 1 / 20  # KF noise weights (ByteTrack's)
+    std_vel: float = 1 / 160
+
+    @classmethod
+    def official(cls) -> "AssociationConfig":
+        """The official recipe (spec §6.2, coarse tracker): IoU-only ByteTrack, track_thresh 0.4,
+        low detections above 0.01, match limits 0.95/0.7/0.7, births from 0.4, Kalman unused."""
+        return cls(high_thresh=0.4, low_thresh=0.01, new_track_thresh=0.4, match_thresh=0.95,
+                   low_match_thresh=0.7, unconfirmed_match_thresh=0.7, tentative_low=False,
+                   tentative_max_miss=0, min_hits=2, max_lost=30,
+                   duplicate_iou=0.85, use_kalman=False, use_points=False, camera_motion=False)
+
+    @classmethod
+    def preset(cls, name: str) -> "AssociationConfig":
+        if name in ("tdatrack", "ours", "default"):
+            return cls()
+        if name == "fast":  # no LK points / camera motion: ~10x faster, weaker under camera jerks
+            return cls(use_points=False, camera_motion=False)
+        if name == "official":
+            return cls.official()
+        from ..errors import TdaError
+
+        raise TdaError(f"--association must be tdatrack, fast or official, got {name!r}")
+
+
+@dataclass
+class RawTrack:
+    """What the associator hands to post-processing: matched frames only (0-based)."""
+
+    track_id: int
+    frames: list[int] = field(default_factory=list)
+    boxes: list[np.ndarray] = field(default_factory=list)  # x, y, w, h
+    scores: list[float] = field(default_factory=list)
+    label_votes: dict[int, float] = field(default_factory=dict)
+
+    @property
+    def label(self) -> int:
+        return max(self.label_votes, key=self.label_votes.get) if self.label_votes else -1
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def linear_assignment(cost: np.ndarray, thresh: float):
+    """Min-cost matching with a cost limit: (matches (K, 2), unmatched rows, unmatched cols)."""
+    n, m = cost.shape
+    if n == 0 or m == 0:
+        return np.empty((0, 2), int), np.arange(n), np.arange(m)
+    try:
+        import lap
+
+        _, x, _ = lap.lapjv(np.ascontiguousarray(cost, np.float64), extend_cost=True, cost_limit=thresh)
+        rows = np.flatnonzero(x >= 0)
+        matches = np.stack([rows, x[rows]], 1)
+    except ImportError:  # scipy (a core dependency) when lap is not installed
+        from scipy.optimize import linear_sum_assignment
+
+        r, c = linear_sum_assignment(np.where(cost > thresh, thresh + 1e3, cost))
+        ok = cost[r, c] <= thresh
+        matches = np.stack([r[ok], c[ok]], 1)
+    free_r = np.ones(n, bool)
+    free_r[matches[:, 0]] = False
+    free_c = np.ones(m, bool)
+    free_c[matches[:, 1]] = False
+    return matches, np.flatnonzero(free_r), np.flatnonzero(free_c)
+
+
+def _iou_xywh(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ax2, ay2 = a[:, 0] + a[:, 2], a[:, 1] + a[:, 3]
+    bx2, by2 = b[:, 0] + b[:, 2], b[:, 1] + b[:, 3]
+    iw = np.minimum(ax2[:, None], bx2[None]) - np.maximum(a[:, None, 0], b[None, :, 0])
+    ih = np.minimum(ay2[:, None], by2[None]) - np.maximum(a[:, None, 1], b[None, :, 1])
+    inter = np.clip(iw, 0, None) * np.clip(ih, 0, None)
+    union = (a[:, 2] * a[:, 3])[:, None] + (b[:, 2] * b[:, 3])[None] - inter
+    return inter / np.maximum(union, 1e-9)
+
+
+def _to_xywh(xyxy: np.ndarray) -> np.ndarray:
+    b = np.asarray(xyxy, np.float64).reshape(-1, 4).copy()
+    b[:, 2:] -= b[:, :2]
+    return b
+
+
+class _Flow:
+    """Pyramidal LK on a downscaled, brightness-normalised grey frame (night frames are dark:
+    a gain keeps LK's eigenvalue test from rejecting every point)."""
+
+    def __init__(self, side: int):
+        import cv2
+
+        self.cv2, self.side = cv2, side
+        self.prev = None
+        self.scale = 1.0
+        self.lk = dict(winSize=(15, 15), maxLevel=3,
+                       criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03),
+                       minEigThreshold=1e-4)
+
+    def gray(self, image: np.ndarray) -> np.ndarray:
+        cv2 = self.cv2
+        g = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
+        h, w = g.shape
+        self.scale = min(1.0, self.side / max(h, w))
+        if self.scale < 1:
+            g = cv2.resize(g, (max(1, round(w * self.scale)), max(1, round(h * self.scale))),
+                           interpolation=cv2.INTER_AREA)
+        m = float(g.mean())
+        if m < 60:
+            g = cv2.convertScaleAbs(g, alpha=min(8.0, 90.0 / max(m, 1.0)))
+        return g
+
+    def track(self, prev: np.ndarray, cur: np.ndarray, pts: np.ndarray, check: bool = True):
+        """Points (K, 2) in full-resolution pixels → new points and a validity mask
+        (forward–backward error ≤ 1 px when ``check``; RANSAC users can skip that second pass)."""
+        if len(pts) == 0:
+            return pts, np.zeros(0, bool)
+        cv2, s = self.cv2, self.scale
+        p0 = (pts * s).astype(np.float32).reshape(-1, 1, 2)
+        p1, st1, _ = cv2.calcOpticalFlowPyrLK(prev, cur, p0, None, **self.lk)
+        h, w = cur.shape
+        q = p1.reshape(-1, 2)
+        ok = (st1.ravel() == 1) & (q[:, 0] >= 0) & (q[:, 1] >= 0) & (q[:, 0] < w) & (q[:, 1] < h)
+        if check:
+            p0b, st2, _ = cv2.calcOpticalFlowPyrLK(cur, prev, p1, None, **self.lk)
+            ok &= (st2.ravel() == 1) & (np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1) < 1.0)
+        return q / s, ok
+
+
+# ----------------------------------------------------------------------------- the associator
+
+
+class Associator:
+    """Feed ``update(detections, image)`` once per frame, then ``finish()``."""
+
+    def __init__(self, config: AssociationConfig | None = None):
+        self.cfg = c = config or AssociationConfig()
+        self.frame = -1
+        self.next_id = 1
+        self.mean = np.zeros((0, 8))
+        self.cov = np.zeros((0, 8, 8))
+        self.last = np.zeros((0, 4))  # last matched detection box (what the official recipe reads)
+        self.ids = np.zeros(0, int)
+        self.state = np.zeros(0, int)
+        self.hits = np.zeros(0, int)
+        self.since = np.zeros(0, int)  # frames since the last match
+        self.start = np.zeros(0, int)
+        g = c.grid
+        self.npts = g * g if c.use_points else 0
+        self.pts = np.zeros((0, self.npts, 2))
+        self.pvalid = np.zeros((0, self.npts), bool)
+        u = (np.arange(g) + 0.5) / g * 0.7 + 0.15  # interior grid: 15 %..85 % of the box
+        self._grid = np.stack(np.meshgrid(u, u), -1).reshape(-1, 2)
+        self.flow = _Flow(c.flow_side) if (c.use_points or c.camera_motion) else None
+        self._prev_gray = None
+        self._last_M = None  # the previous frame's camera transform
+        self._pred = None  # predicted boxes, cached while a frame is matched
+        self.tracks: dict[int, RawTrack] = {}  # all tracks ever matched (tentative included)
+        self.removed_tentative: set[int] = set()
+        # cumulative camera transforms, frame 0 → frame t (3x3): post-processing links
+        # tracklets in these stabilised coordinates
+        self.camera: list[np.ndarray] = []
+        # per frame, the detections no track took (xywh, scores, labels): post-processing
+        # extends trajectory ends with them, offline
+        self.leftovers: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+
+    # ---------------------------------------------------------------- Kalman filter (batched)
+
+    def _q(self, box_wh: np.ndarray) -> np.ndarray:
+        c = self.cfg
+        w, h = box_wh[:, 0], box_wh[:, 1]
+        std = np.stack([c.std_pos * w, c.std_pos * h, c.std_pos * w, c.std_pos * h,
+                        c.std_vel * w, c.std_vel * h, c.std_vel * w, c.std_vel * h], 1)
+        return std ** 2
+
+    def _predict(self) -> None:
+        if not len(self.mean):
+            return
+        m, P = self.mean, self.cov
+        m[:, :4] += m[:, 4:]
+        A, B, C, D = P[:, :4, :4], P[:, :4, 4:], P[:, 4:, :4], P[:, 4:, 4:]
+        top_left = A + B + C + D  # F P F^T for F = [[I, I], [0, I]]
+        top_right = B + D
+        P[:, :4, :4] = top_left
+        P[:, :4, 4:] = top_right
+        P[:, 4:, :4] = top_right.transpose(0, 2, 1)
+        q = self._q(np.maximum(m[:, 2:4], 1.0))
+        P[:, np.arange(8), np.arange(8)] += q
+        # a lost track's size velocity is not trusted: it would shrink or blow up the box
+        lost = self.since > 0
+        m[lost, 6:] *= 0.5
+        m[:, 2:4] = np.maximum(m[:, 2:4], 1.0)
+
+    def _update(self, idx: np.ndarray, z_cxcywh: np.ndarray, score: np.ndarray) -> None:
+        c = self.cfg
+        m, P = self.mean[idx], self.cov[idx]
+        w, h = z_cxcywh[:, 2], z_cxcywh[:, 3]
+        std = np.stack([c.std_pos * w, c.std_pos * h, c.std_pos * w, c.std_pos * h], 1)
+        r = std ** 2 * (1.5 - np.clip(score, 0, 1))[:, None]  # low score → noisier measurement
+        S = P[:, :4, :4].copy()
+        S[:, np.arange(4), np.arange(4)] += r
+        Kt = np.linalg.solve(S, P[:, :4, :])  # K^T = S^-1 H P
+        K = Kt.transpose(0, 2, 1)
+        innov = z_cxcywh - m[:, :4]
+        m = m + np.einsum("nij,nj->ni", K, innov)
+        P = P - K @ P[:, :4, :]
+        self.mean[idx], self.cov[idx] = m, P
+
+    @staticmethod
+    def _init_cov(z: np.ndarray, c: AssociationConfig) -> np.ndarray:
+        w, h = z[:, 2], z[:, 3]
+        std = np.stack([2 * c.std_pos * w, 2 * c.std_pos * h, 2 * c.std_pos * w, 2 * c.std_pos * h,
+                        10 * c.std_vel * w, 10 * c.std_vel * h, 10 * c.std_vel * w, 10 * c.std_vel * h], 1)
+        P = np.zeros((len(z), 8, 8))
+        P[:, np.arange(8), np.arange(8)] = std ** 2
+        return P
+
+    # ---------------------------------------------------------------- geometry
+
+    def _pred_xywh(self) -> np.ndarray:
+        """What detections are matched against: the KF prediction, or the last box (official)."""
+        if self._pred is not None:
+            return self._pred
+        if not self.cfg.use_kalman:
+            return self.last.copy()
+        m = self.mean
+        return np.stack([m[:, 0] - m[:, 2] / 2, m[:, 1] - m[:, 3] / 2, m[:, 2], m[:, 3]], 1)
+
+    def _camera(self, gray, tracks_xywh) -> np.ndarray | None:
+        """Similarity transform prev → cur from background points (outside the tracks)."""
+        cv2 = self.flow.cv2
+        s = self.flow.scale
+        h, w = gray.shape
+        gx, gy = np.meshgrid(np.linspace(0.04, 0.96, 12) * w, np.linspace(0.06, 0.94, 8) * h)
+        pts = np.stack([gx.ravel(), gy.ravel()], 1) / s
+        if len(tracks_xywh):
+            b = tracks_xywh
+            inside = ((pts[:, None, 0] >= b[None, :, 0]) & (pts[:, None, 0] <= b[None, :, 0] + b[None, :, 2])
+                      & (pts[:, None, 1] >= b[None, :, 1]) & (pts[:, None, 1] <= b[None, :, 1] + b[None, :, 3]))
+            pts = pts[~inside.any(1)]
+        if len(pts) < 8:
+            return None
+        q, ok = self.flow.track(self._prev_gray, gray, pts)
+        if ok.sum() < 8:
+            return None
+        M, inl = cv2.estimateAffinePartial2D(pts[ok], q[ok], method=cv2.RANSAC, ransacReprojThreshold=2.0 / s)
+        if M is None or inl is None or inl.sum() < max(8, 0.4 * ok.sum()):
+            return None
+        return M
+
+    def _apply_camera(self, M: np.ndarray, M_prev: np.ndarray) -> None:
+        """Move the tracks by the change of camera motion, M(p) - M_prev(p).
+
+        The filter works in image coordinates, so its velocity already holds the camera's
+        steady motion (and a new track's zero velocity means "still in the image", the right
+        prior when the UAV follows its targets); only the change — a gust, a jerk, a turn —
+        is unpredictable, and that is what moves positions and velocities here."""
+        if not len(self.mean):
+            return
+        m = self.mean
+        d = m[:, :2] @ (M[:, :2] - M_prev[:, :2]).T + (M[:, 2] - M_prev[:, 2])
+        ratio = float(np.sqrt(abs(np.linalg.det(M[:, :2])) / max(abs(np.linalg.det(M_prev[:, :2])), 1e-9)))
+        m[:, :2] += d
+        m[:, 4:6] += d
+        m[:, 2:4] *= ratio
+        c = self.last[:, :2] + self.last[:, 2:] / 2
+        dl = c @ (M[:, :2] - M_prev[:, :2]).T + (M[:, 2] - M_prev[:, 2])
+        self.last[:, :2] += dl - self.last[:, 2:] * (ratio - 1) / 2
+        self.last[:, 2:] *= ratio
+
+    def _point_sim(self, det_xywh: np.ndarray, rows: np.ndarray) -> np.ndarray | None:
+        """(rows, dets) fraction of each track's live points inside each detection x area term."""
+        if not self.npts or not len(rows) or not len(det_xywh):
+            return None
+        p, v = self.pts[rows], self.pvalid[rows]
+        b = det_xywh
+        x, y = p[:, None, :, 0], p[:, None, :, 1]
+        inside = ((x >= b[None, :, None, 0]) & (x <= b[None, :, None, 0] + b[None, :, None, 2])
+                  & (y >= b[None, :, None, 1]) & (y <= b[None, :, None, 1] + b[None, :, None, 3]))
+        inside &= v[:, None, :]
+        n = v.sum(1)
+        frac = inside.sum(2) / np.maximum(n, 1)[:, None]
+        pred = self._pred_xywh()[rows]
+        a_t = np.maximum(pred[:, 2] * pred[:, 3], 1e-6)[:, None]
+        a_d = np.maximum(b[:, 2] * b[:, 3], 1e-6)[None]
+        area = np.sqrt(np.minimum(a_t, a_d) / np.maximum(a_t, a_d))
+        sim = frac * area
+        sim[n < 3] = np.nan  # too few points: IoU alone
+        return sim
+
+    def _cost(self, rows, det_xywh, det_scores, fuse) -> np.ndarray:
+        if not len(rows) or not len(det_xywh):
+            return np.zeros((len(rows), len(det_xywh)))
+        pred = self._pred_xywh()[rows]
+        sim = _iou_xywh(pred, det_xywh)
+        pt = self._point_sim(det_xywh, rows)
+        if pt is not None:
+            w = self.cfg.point_weight
+            sim = np.where(np.isnan(pt), sim, (1 - w) * sim + w * np.nan_to_num(pt))
+        if fuse and self.cfg.fuse_score:
+            sim = sim * det_scores[None]
+        return 1.0 - sim
+
+    # ---------------------------------------------------------------- main step
+
+    def update(self, dets: Detections, image: np.ndarray | None = None) -> None:
+        c = self.cfg
+        self.frame += 1
+        t = self.frame
+        det_xywh = _to_xywh(dets.boxes)
+        scores = dets.scores.astype(np.float64)
+        labels = dets.labels
+
+        gray = self.flow.gray(image) if (self.flow is not None and image is not None) else None
+        have_flow = gray is not None and self._prev_gray is not None and self._prev_gray.shape == gray.shape
+        # 1. camera motion, then the Kalman prediction
+        C = self.camera[-1] if self.camera else np.eye(3)
+        if have_flow and c.camera_motion:
+            M = self._camera(gray, self._pred_xywh())
+            if M is None:  # no estimate: assume the camera keeps its motion
+                M = self._last_M
+            if M is not None:
+                self._apply_camera(M, self._last_M if self._last_M is not None else M)
+                self._last_M = M
+                C = np.vstack([M, [0, 0, 1]]) @ C
+        self.camera.append(C)
+        self._predict()
+        self.since += 1
+        self._pred = self._pred_xywh()  # fixed until the updates below
+        # 2. carry each track's points to this frame
+        if have_flow and self.npts and len(self.ids):
+            live = self.pvalid.reshape(-1)
+            flat = self.pts.reshape(-1, 2)
+            q, ok = self.flow.track(self._prev_gray, gray, flat[live])
+            new = flat.copy()
+            new[live] = q
+            valid = np.zeros_like(live)
+            valid[live] = ok
+            self.pts, self.pvalid = new.reshape(self.pts.shape), valid.reshape(self.pvalid.shape)
+        elif self.npts and not have_flow:
+            self.pvalid[:] = False
+
+        high = np.flatnonzero(scores >= c.high_thresh)
+        low = np.flatnonzero((scores >= c.low_thresh) & (scores < c.high_thresh))
+        confirmed = np.flatnonzero(self.state != TENTATIVE)
+        tentative = np.flatnonzero(self.state == TENTATIVE)
+        matched_rows, matched_dets = [], []
+
+        # stage 1: confirmed (tracked + lost) tracks x high detections
+        m1, un_r, un_h = linear_assignment(self._cost(confirmed, det_xywh[high], scores[high], True),
+                                           c.match_thresh)
+        matched_rows += [confirmed[m1[:, 0]]]
+        matched_dets += [high[m1[:, 1]]]
+        # stage 2: the still tracked ones x low detections (no score fusion: all are low)
+        rest = confirmed[un_r]
+        rest = rest[self.state[rest] == TRACKED]
+        m2, _, un_l = linear_assignment(self._cost(rest, det_xywh[low], scores[low], False), c.low_match_thresh)
+        matched_rows += [rest[m2[:, 0]]]
+        matched_dets += [low[m2[:, 1]]]
+        # stage 3: tentative tracks x leftover high detections (then x leftover low ones)
+        left = high[un_h]
+        m3, un_t, un_left = linear_assignment(self._cost(tentative, det_xywh[left], scores[left], True),
+                                              c.unconfirmed_match_thresh)
+        matched_rows += [tentative[m3[:, 0]]]
+        matched_dets += [left[m3[:, 1]]]
+        if c.tentative_low and len(un_t):
+            t_rest, low_left = tentative[un_t], low[un_l]
+            m4, _, _ = linear_assignment(self._cost(t_rest, det_xywh[low_left], scores[low_left], False),
+                                         c.low_match_thresh)
+            matched_rows += [t_rest[m4[:, 0]]]
+            matched_dets += [low_left[m4[:, 1]]]
+
+        rows = np.concatenate(matched_rows).astype(int)
+        dix = np.concatenate(matched_dets).astype(int)
+        self._pred = None
+        if len(rows):
+            z = det_xywh[dix]
+            zc = np.concatenate([z[:, :2] + z[:, 2:] / 2, z[:, 2:]], 1)
+            self._update(rows, zc, scores[dix])
+            self.last[rows] = z
+            self.hits[rows] += 1
+            self.since[rows] = 0
+            promote = (self.state[rows] == TENTATIVE) & (self.hits[rows] >= c.min_hits)
+            self.state[rows[promote]] = TRACKED
+            self.state[rows[self.state[rows] == LOST]] = TRACKED
+            out = self.mean[rows, :4] if c.use_kalman else zc
+            for r, d, b in zip(rows, dix, out):
+                tr = self.tracks[int(self.ids[r])]
+                tr.frames.append(t)
+                tr.boxes.append(np.array([b[0] - b[2] / 2, b[1] - b[3] / 2, b[2], b[3]]))
+                tr.scores.append(float(scores[d]))
+                lab = int(labels[d])
+                tr.label_votes[lab] = tr.label_votes.get(lab, 0.0) + float(scores[d])
+            if self.npts:  # fresh points inside the matched boxes
+                self.pts[rows] = z[:, None, :2] + self._grid[None] * z[:, None, 2:]
+                self.pvalid[rows] = gray is not None
+
+        # unmatched: tracked → lost; tentative → removed (after a grace); lost too long → removed
+        keep = np.ones(len(self.ids), bool)
+        drop = np.flatnonzero((self.state == TENTATIVE) & (self.since > c.tentative_max_miss))
+        keep[drop] = False
+        for r in drop:
+            self.removed_tentative.add(int(self.ids[r]))
+        unmatched_tracked = (self.since > 0) & (self.state == TRACKED)
+        self.state[unmatched_tracked] = LOST
+        keep &= ~((self.state == LOST) & (self.since > c.max_lost))
+        self._keep(keep)
+
+        # births from leftover high detections
+        born = left[un_left]
+        born = born[scores[born] >= c.new_track_thresh]
+        used = np.zeros(len(scores), bool)
+        used[dix] = True
+        used[born] = True
+        rest_d = np.flatnonzero(~used & (scores >= c.low_thresh))
+        self.leftovers.append((det_xywh[rest_d], scores[rest_d], labels[rest_d]))
+        if len(born):
+            self._birth(det_xywh[born], scores[born], labels[born], gray is not None, first=(t == 0))
+        self._dedupe()
+        if gray is not None:
+            self._prev_gray = gray
+
+    def _keep(self, keep: np.ndarray) -> None:
+        for name in ("mean", "cov", "last", "ids", "state", "hits", "since", "start", "pts", "pvalid"):
+            setattr(self, name, getattr(self, name)[keep])
+
+    def _birth(self, z, scores, labels, have_points, first) -> None:
+        c, t = self.cfg, self.frame
+        n = len(z)
+        zc = np.concatenate([z[:, :2] + z[:, 2:] / 2, z[:, 2:]], 1)
+        mean = np.concatenate([zc, np.zeros((n, 4))], 1)
+        ids = np.arange(self.next_id, self.next_id + n)
+        self.next_id += n
+        state = np.full(n, TRACKED if (first or c.min_hits <= 1) else TENTATIVE)
+        pts = z[:, None, :2] + self._grid[None] * z[:, None, 2:] if self.npts else np.zeros((n, 0, 2))
+        self.mean = np.concatenate([self.mean, mean])
+        self.cov = np.concatenate([self.cov, self._init_cov(zc, c)])
+        self.last = np.concatenate([self.last, z])
+        self.ids = np.concatenate([self.ids, ids])
+        self.state = np.concatenate([self.state, state])
+        self.hits = np.concatenate([self.hits, np.ones(n, int)])
+        self.since = np.concatenate([self.since, np.zeros(n, int)])
+        self.start = np.concatenate([self.start, np.full(n, t)])
+        self.pts = np.concatenate([self.pts, pts])
+        self.pvalid = np.concatenate([self.pvalid, np.full((n, self.npts), have_points)])
+        for i, b, s, lab in zip(ids, z, scores, labels):
+            self.tracks[int(i)] = RawTrack(int(i), [t], [b.copy()], [float(s)], {int(lab): float(s)})
+
+    def _dedupe(self) -> None:
+        """ByteTrack's remove_duplicate_stracks: a tracked and a lost track on the same spot keep
+        the one that has lived longer."""
+        trk = np.flatnonzero(self.state == TRACKED)
+        lost = np.flatnonzero(self.state == LOST)
+        if not len(trk) or not len(lost):
+            return
+        boxes = self._pred_xywh()
+        iou = _iou_xywh(boxes[trk], boxes[lost])
+        pairs = np.argwhere(iou > self.cfg.duplicate_iou)
+        if not len(pairs):
+            return
+        keep = np.ones(len(self.ids), bool)
+        for a, b in pairs:
+            ra, rb = trk[a], lost[b]
+            age_a, age_b = self.frame - self.start[ra], self.frame - self.start[rb]
+            keep[rb if age_a > age_b else ra] = False
+        self._keep(keep)
+
+    def finish(self) -> list[RawTrack]:
+        """Tracks that were ever confirmed, with all their matched frames (birth included)."""
+        return [tr for i, tr in sorted(self.tracks.items()) if i not in self.removed_tentative
+                and (len(tr.frames) >= self.cfg.min_hits or tr.frames[0] == 0)]
+
+
+def associate(detections: list[Detections], images=None, config: AssociationConfig | None = None) -> list[RawTrack]:
+    """Convenience: run the associator over a list of per-frame detections (and frames)."""
+    a = Associator(config)
+    for i, d in enumerate(detections):
+        a.update(d, None if images is None else images[i])
+    return a.finish()
+
+
+def per_frame_tracks(detections: list[Detections], min_score: float = 0.45) -> list[RawTrack]:
+    """No association: every detection is a one-frame trajectory (the benchmark's floor)."""
+    out, k = [], 1
+    for t, d in enumerate(detections):
+        for b, s, lab in zip(_to_xywh(d.boxes), d.scores, d.labels):
+            if s >= min_score:
+                out.append(RawTrack(k, [t], [b], [float(s)], {int(lab): float(s)}))
+                k += 1
+    return out
+
+
+__all__ = ["AssociationConfig", "Associator", "RawTrack", "associate", "linear_assignment", "per_frame_tracks"]

@@ -1,0 +1,116 @@
+import numpy as np
+
+from tdatrack.mining.association import AssociationConfig, Associator, associate, linear_assignment, per_frame_tracks
+from tdatrack.mining.detectors import Detections
+
+from mining_helpers import make_video
+
+
+def _dets(boxes_xywh, scores):
+    b = np.asarray(boxes_xywh, float).reshape(-1, 4)
+    return Detections(np.concatenate([b[:, :2], b[:, :2] + b[:, 2:]], 1), scores, np.zeros(len(b)))
+
+
+def test_linear_assignment_limit():
+    cost = np.array([[0.1, 0.9], [0.8, 0.95]])
+    m, ur, uc = linear_assignment(cost, 0.85)
+    assert m.tolist() == [[0, 0], [1, 1]] or m.tolist() == [[0, 0]]
+    m, ur, uc = linear_assignment(cost, 0.5)
+    assert m.tolist() == [[0, 0]] and ur.tolist() == [1] and uc.tolist() == [1]
+    m, ur, uc = linear_assignment(np.zeros((0, 3)), 0.5)
+    assert len(m) == 0 and uc.tolist() == [0, 1, 2]
+
+
+def _two_crossing(T=40, miss=()):
+    """Two objects crossing paths, one of them missed in frames ``miss``; scores alternate high/low."""
+    frames = []
+    for t in range(T):
+        a = [10 + 4 * t, 50, 20, 20]
+        b = [170 - 4 * t, 54, 20, 20]
+        boxes = [a] + ([] if t in miss else [b])
+        scores = [0.9 if t % 3 else 0.3] + ([] if t in miss else [0.8])
+        frames.append(_dets(boxes, scores))
+    return frames
+
+
+def _ids_by_side(tracks):
+    return sorted(len(t.frames) for t in tracks)
+
+
+def test_two_stage_keeps_identities_through_low_scores_and_misses():
+    dets = _two_crossing(miss=(10, 11, 12, 25))
+    tracks = associate(dets, config=AssociationConfig(use_points=False, camera_motion=False))
+    # the low-score frames (second stage) and the misses do not break either object's track
+    assert len(tracks) == 2
+    assert _ids_by_side(tracks) == [36, 39]  # a is born at frame 1: its frame-0 box scores low
+    for tr in tracks:  # each track stays on one side of the crossing: no identity swap
+        xs = np.array([b[0] for b in tr.boxes])
+        assert np.all(np.diff(xs) > 0) or np.all(np.diff(xs) < 0)
+
+
+def test_kalman_prediction_is_used():
+    # a fast object missed for 3 frames: the KF prediction still overlaps it when it comes back,
+    # the official last-box matching does not
+    dets = []
+    for t in range(20):
+        dets.append(_dets([] if t in (8, 9, 10) else [[10 + 9 * t, 40, 24, 24]], [] if t in (8, 9, 10) else [0.9]))
+    ours = associate(dets, config=AssociationConfig(use_points=False, camera_motion=False))
+    official = associate(dets, config=AssociationConfig.official())
+    assert len(ours) == 1 and len(ours[0].frames) == 17
+    assert len(official) == 2
+    # the KF posterior, not the raw box, is what ours outputs
+    a = Associator(AssociationConfig(use_points=False, camera_motion=False))
+    jitter = np.random.default_rng(0).normal(0, 2, (30, 2))
+    for t in range(30):
+        a.update(_dets([[10 + 3 * t + jitter[t, 0], 40 + jitter[t, 1], 20, 20]], [0.9]))
+    out = np.array(a.finish()[0].boxes)[10:, 0]
+    truth = 10 + 3 * np.arange(10, 30)
+    raw = truth + jitter[10:, 0]
+    assert np.abs(out - truth).mean() < np.abs(raw - truth).mean()
+
+
+def test_births_need_confirmation_and_clutter_dies():
+    rng = np.random.default_rng(1)
+    dets = []
+    for t in range(30):
+        boxes = [[50 + t, 50, 20, 20]] + [list(rng.uniform(0, 300, 2)) + [15, 15]]  # one clutter box a frame
+        dets.append(_dets(boxes, [0.9, 0.9]))
+    tracks = associate(dets, config=AssociationConfig(use_points=False, camera_motion=False))
+    long = [t for t in tracks if len(t.frames) > 5]
+    assert len(long) == 1 and len(long[0].frames) == 30
+    assert all(len(t.frames) <= 3 for t in tracks if t is not long[0])
+    assert per_frame_tracks(dets, 0.5)[0].frames == [0]
+    assert len(per_frame_tracks(dets, 0.5)) == 60
+
+
+def test_empty_frames_and_no_images():
+    a = Associator()
+    for _ in range(5):
+        a.update(Detections.empty())
+    assert a.finish() == [] and len(a.camera) == 5 and len(a.leftovers) == 5
+
+
+def test_lk_points_and_camera_jerk(tmp_path):
+    # textured objects on a textured background that jumps (a UAV jerk) by 12 px in frame 12
+    gt = make_video(tmp_path / "v", n_frames=24, size=(200, 150), objects=2, seed=3)
+    import cv2
+
+    frames = [cv2.imread(str(p)) for p in sorted((tmp_path / "v").glob("*.jpg"))]
+    J = np.float32([[1, 0, 12], [0, 1, 9]])
+    for t in range(12, 24):  # the whole image moves (camera), boxes with it
+        frames[t] = cv2.warpAffine(frames[t], J, (200, 150), borderMode=cv2.BORDER_REFLECT)
+        gt[t, :, :2] += (12, 9)
+    dets = []
+    for t in range(24):
+        keep = [k for k in range(2) if t not in (12, 13)]  # the detector misses the jerk frames
+        dets.append(_dets([gt[t, k] for k in keep], [0.9] * len(keep)))
+    a = Associator(AssociationConfig())
+    for t in range(24):
+        a.update(dets[t], frames[t])
+    tracks = [t for t in a.finish() if len(t.frames) > 3]
+    assert len(tracks) == 2 and sorted(len(t.frames) for t in tracks) == [22, 22]
+    C = a.camera[13] @ np.linalg.inv(a.camera[11])  # the estimated jump
+    assert abs(C[0, 2] - 12) < 1.5 and abs(C[1, 2] - 9) < 1.5
+    # without points and camera motion the jump (+ missed frames) breaks the tracks
+    b = associate(dets, frames, AssociationConfig(use_points=False, camera_motion=False))
+    assert len([t for t in b if len(t.frames) > 3]) > 2
