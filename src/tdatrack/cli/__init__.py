@@ -21,8 +21,13 @@ VERBS = [
     "eval",
     "synth",
     "benchmark",
+    "train",
+    "visualize",
+    "data",
     "convert",
+    "export",
     "bench",
+    "mine",
 ]
 
 
