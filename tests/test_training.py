@@ -315,3 +315,34 @@ def test_bad_training_input(tmp_path):
     with pytest.raises(TdaError, match="no usable track"):
         _clean_tracks(empty.videos, "empty")
     assert load_train_config("paper").optim.epochs == 25
+
+
+def test_crop_cache_reads_both_layouts(tmp_path):
+    """The official VID/GOT layout and the track-folder layout `tdatrack mine` writes."""
+    import json
+
+    import cv2
+
+    from tdatrack.data.train_sets import CropCache, box_in_cache
+
+    root = tmp_path / "crop511"
+    img = np.full((511, 511, 3), 90, np.uint8)
+    (root / "a").mkdir(parents=True)
+    (root / "b" / "01").mkdir(parents=True)
+    index = {"a": {"00": {}}, "b": {"01": {}}}
+    for f in range(3):
+        cv2.imwrite(str(root / "a" / f"{f:06d}.00.x.jpg"), img)
+        cv2.imwrite(str(root / "b" / "01" / f"{f:06d}.00.x.jpg"), img)
+        index["a"]["00"][f"{f:06d}"] = [10, 20, 50, 60]
+        index["b"]["01"][f"{f:06d}"] = [10.5, 20.25, 50.0, 60.75]
+    index["b"]["01"]["000003"] = [5, 5, 5, 9]  # empty box: dropped
+    (tmp_path / "train.json").write_text(json.dumps(index))
+    cache = CropCache(root)
+    assert [v.name for v in cache.videos] == ["a", "b"]
+    assert len(cache.videos[1].tracks["01"].frames) == 3
+    crop, box = cache.crop(cache.videos[1], "01", 2)
+    assert crop.shape == (511, 511, 3)
+    assert np.allclose(box, box_in_cache([10.5, 20.25, 50.0, 60.75]))
+    assert abs((box[0] + box[2]) / 2 - 255) < 1e-9
+    with pytest.raises(TdaError, match="index not found"):
+        CropCache(tmp_path / "elsewhere" / "crop511") if (tmp_path / "elsewhere" / "crop511").mkdir(parents=True) is None else None
