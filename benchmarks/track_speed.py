@@ -25,7 +25,6 @@ import cv2
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 
 def make_frames(n: int, size: tuple[int, int], seed: int = 0):
@@ -142,7 +141,7 @@ def main():
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
-    from helpers import fanin_init_
+    from tdatrack.models.init import input_sensitive_init_ as fanin_init_
     from tdatrack.config import ModelConfig, TrackConfig
     from tdatrack.models.network import TCTrackNet
     from tdatrack.tracking.tracker import Tracker

@@ -5,33 +5,13 @@ from __future__ import annotations
 import torch
 
 from tdatrack.config import ModelConfig
+from tdatrack.models.init import input_sensitive_init_
 from tdatrack.models.network import TCTrackNet
 
 
 def fanin_init_(model: torch.nn.Module, seed: int = 0, calib: float = 0.3) -> torch.nn.Module:
-    """Input-sensitive random weights: N(0, 1/fan_in) kernels, norms near 1, BN stats near (0, 1).
-
-    Small uniform weights make every output equal and prove nothing.
-    """
-    g = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for name, p in model.named_parameters():
-            if name.endswith("gamma"):
-                p.fill_(0.5)
-            elif p.dim() > 1:
-                fan_in = p[0].numel() if "conv1.0" not in name or "modulation" not in name else p.shape[0]
-                scale = fan_in ** -0.5 * (calib if (".temporalconv." in name or ".fc." in name) else 1.0)
-                p.copy_(torch.randn(p.shape, generator=g) * scale)
-            elif name.endswith("bias"):
-                p.copy_(0.1 * torch.randn(p.shape, generator=g))
-            else:
-                p.copy_(1 + 0.1 * torch.randn(p.shape, generator=g))
-        for name, b in model.named_buffers():
-            if name.endswith("running_mean"):
-                b.copy_(0.1 * torch.randn(b.shape, generator=g))
-            elif name.endswith("running_var"):
-                b.copy_(torch.rand(b.shape, generator=g) + 0.5)
-    return model
+    """Input-sensitive random weights (see tdatrack.models.init)."""
+    return input_sensitive_init_(model, seed, calib)
 
 
 def tiny_config(**kw) -> ModelConfig:

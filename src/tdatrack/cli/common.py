@@ -34,3 +34,44 @@ def parse_sets(items: list[str] | None) -> dict:
 
 def add_device(parser) -> None:
     parser.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: cuda when available)")
+
+
+def add_backend(parser) -> None:
+    """--backend torch|onnx, --onnx DIR, --precision, --provider, --threads."""
+    parser.add_argument("--backend", choices=["torch", "onnx"], default="torch",
+                        help="run the network with torch (default) or ONNX Runtime on an export folder")
+    parser.add_argument("--onnx", metavar="DIR", help="ONNX export folder (`tdatrack export`), for --backend onnx")
+    parser.add_argument("--precision", choices=["fp32", "bf16", "fp16", "int8"], default=None,
+                        help="torch: fp32 (default) or bf16 (AMX/AVX-512-BF16 CPUs); "
+                             "onnx: fp32 (default), fp16 or int8 (when exported)")
+    parser.add_argument("--provider", choices=["cpu", "cuda", "tensorrt"], default="cpu",
+                        help="ONNX Runtime execution provider (default cpu)")
+    if not any("--threads" in a.option_strings for a in parser._actions):
+        parser.add_argument("--threads", type=int, default=None,
+                            help="CPU threads (default: one per core)")
+
+
+def check_backend(args, peer: bool = False) -> None:
+    """Cross-checks of the back-end options (one-line errors)."""
+    if getattr(args, "threads", None) is not None and args.threads < 1:
+        raise TdaError("--threads must be at least 1")
+    if args.backend == "onnx":
+        if peer:
+            raise TdaError("--backend onnx runs our tracker; it does not apply to --tracker")
+        if not args.onnx:
+            raise TdaError("--backend onnx needs --onnx DIR (write one with `tdatrack export`)")
+        if getattr(args, "checkpoint", None):
+            raise TdaError("--backend onnx takes the model from --onnx DIR; drop --checkpoint")
+        if getattr(args, "exact", False):
+            raise TdaError("--exact applies to the torch back-end only")
+        if args.precision == "bf16":
+            raise TdaError("--precision bf16 is for the torch back-end; the ONNX export has fp32, fp16, int8")
+    else:
+        if args.onnx:
+            raise TdaError("--onnx DIR needs --backend onnx")
+        if args.precision in ("fp16", "int8"):
+            raise TdaError(f"--precision {args.precision} is for --backend onnx; torch runs fp32 or bf16")
+        if args.provider != "cpu":
+            raise TdaError("--provider applies to --backend onnx; use --device for torch")
+        if args.precision == "bf16" and getattr(args, "exact", False):
+            raise TdaError("--precision bf16 and --exact exclude each other")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..errors import TdaError
-from .common import add_device, parse_sets
+from .common import add_backend, add_device, check_backend, parse_sets
 
 
 def register(sub) -> None:
@@ -23,6 +23,11 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int, default=1, help="sequences run in parallel processes")
     p.add_argument("--exact", action="store_true", help="the official floating-point op order")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a tracking hyper-parameter")
+    add_backend(p)
+    p.add_argument("--realtime", type=float, default=None, metavar="FPS",
+                   help="latency-aware evaluation: the video plays at FPS, the tracker takes the newest frame "
+                        "and every frame is scored with the latest result finished before it arrived "
+                        "(TCTrack's online protocol); results go to OUT/<name>-rt<FPS>/")
     add_device(p)
     p.set_defaults(func=run)
 
@@ -33,6 +38,18 @@ def run(args) -> int:
 
     if args.workers < 1:
         raise TdaError("--workers must be at least 1")
+    if args.realtime is not None:
+        from ..evaluation.realtime import check_fps
+
+        check_fps(args.realtime)
+        if args.workers > 1:
+            raise TdaError("--realtime runs one sequence at a time (parallel workers would distort the latency); "
+                           "drop --workers")
+    check_backend(args, peer=bool(args.tracker))
+    if args.threads and args.backend == "torch":
+        import torch
+
+        torch.set_num_threads(args.threads)
     seqs = open_benchmark(args.root, args.dataset)
     if args.sequence:
         names = {s.name for s in seqs}
@@ -44,6 +61,10 @@ def run(args) -> int:
         raise TdaError(f"no sequences found in {args.root}")
     if args.tracker:
         spec = TrackerSpec("peer", args.tracker, model_dir=args.model_dir)
+    elif args.backend == "onnx":
+        spec = TrackerSpec("onnx", str(args.onnx), precision=args.precision or "fp32", provider=args.provider,
+                           threads=args.threads, overrides=parse_sets(args.set))
+        spec.build()  # fail fast on a bad export folder
     else:
         from ..models.zoo import resolve_checkpoint
         from ..tracking.tracker import resolve_device
@@ -51,9 +72,12 @@ def run(args) -> int:
         path = resolve_checkpoint(args.checkpoint)
         resolve_device(args.device)
         spec = TrackerSpec("checkpoint", str(path), device=args.device, exact=args.exact,
-                           overrides=parse_sets(args.set))
+                           overrides=parse_sets(args.set), precision=args.precision or "fp32")
         spec.build()  # fail fast on a bad checkpoint or override, before any sequence runs
-    summary = run_benchmark(spec, seqs, args.out, args.name, workers=args.workers)
-    print(f"{summary['ran']} sequences tracked, {summary['sequences']} in all; results in {summary['out']}; "
-          f"mean {summary['mean_fps']:.1f} FPS")
+    summary = run_benchmark(spec, seqs, args.out, args.name, workers=args.workers, realtime=args.realtime)
+    line = (f"{summary['ran']} sequences tracked, {summary['sequences']} in all; results in {summary['out']}; "
+            f"mean {summary['mean_fps']:.1f} FPS")
+    if args.realtime:
+        line += f" (latency-aware at {args.realtime:g} FPS)"
+    print(line)
     return 0

@@ -27,14 +27,22 @@ from ..models.checkpoint import atomic_write
 class TrackerSpec:
     """A picklable recipe for a tracker, so worker processes can build their own."""
 
-    kind: str  # "checkpoint" or "peer"
-    name: str  # checkpoint path / shipped-model name, or peer name
+    kind: str  # "checkpoint", "onnx" or "peer"
+    name: str  # checkpoint path / shipped-model name, ONNX export folder, or peer name
     device: str | None = None
     model_dir: str | None = None
     exact: bool = False
     overrides: dict = field(default_factory=dict)
+    precision: str = "fp32"  # torch: fp32/bf16; onnx: fp32/fp16/int8
+    provider: str = "cpu"  # onnx: cpu, cuda, tensorrt
+    threads: int | None = None  # onnx: intra-op threads (None: one per core)
 
     def default_result_name(self) -> str:
+        if self.kind == "onnx":
+            stem = Path(self.name).name
+            return stem if self.precision == "fp32" else f"{stem}-{self.precision}"
+        if self.kind == "checkpoint" and self.precision != "fp32":
+            return f"{Path(self.name).stem}-{self.precision}"
         if self.kind == "peer":
             return self.name.upper() if self.name in ("csrt", "kcf", "mil") else {"nanotrack": "NanoTrack", "vittrack": "ViTTrack"}.get(self.name, self.name)
         return Path(self.name).stem
@@ -46,7 +54,11 @@ class TrackerSpec:
             return OpenCVTracker(self.name, self.model_dir)
         from ..tracking.tracker import Tracker
 
-        return Tracker.from_checkpoint(self.name, device=self.device, exact=self.exact, **self.overrides)
+        if self.kind == "onnx":
+            return Tracker.from_onnx(self.name, precision=self.precision, provider=self.provider,
+                                     threads=self.threads, **self.overrides)
+        return Tracker.from_checkpoint(self.name, device=self.device, exact=self.exact, precision=self.precision,
+                                       **self.overrides)
 
 
 def result_path(out: Path, seq: str) -> Path:
@@ -94,20 +106,41 @@ def _worker_init(spec: TrackerSpec, threads: int):
     import torch
 
     torch.set_num_threads(threads)
+    if spec.kind == "onnx" and not spec.threads:  # ONNX Runtime's own pool: the same share of the cores
+        import dataclasses
+
+        spec = dataclasses.replace(spec, threads=threads)
     global _WORKER_TRACKER
     _WORKER_TRACKER = spec.build()
 
 
-def _worker_run(seq: Sequence, out: str) -> dict:
-    return run_sequence(_WORKER_TRACKER, seq, Path(out))
+def _run_one(tracker, seq: Sequence, out: Path, realtime: float | None) -> dict:
+    if realtime:
+        from .realtime import run_sequence_realtime
+
+        return run_sequence_realtime(tracker, seq, out, realtime)
+    return run_sequence(tracker, seq, out)
+
+
+def _worker_run(seq: Sequence, out: str, realtime: float | None = None) -> dict:
+    return _run_one(_WORKER_TRACKER, seq, Path(out), realtime)
 
 
 def run_benchmark(spec: TrackerSpec, sequences: list[Sequence], out: str | Path, name: str | None = None,
-                  workers: int = 1, progress: bool = True, log=print) -> dict:
-    """Run ``spec`` over ``sequences``; returns a summary with per-sequence FPS."""
+                  workers: int = 1, progress: bool = True, log=print, realtime: float | None = None) -> dict:
+    """Run ``spec`` over ``sequences``; returns a summary with per-sequence FPS.
+
+    ``realtime``: latency-aware evaluation with the video playing at that many
+    frames per second (:mod:`tdatrack.evaluation.realtime`); the default result name
+    gets a ``-rt<FPS>`` suffix."""
     from tqdm import tqdm
 
-    out = Path(out) / (name or spec.default_result_name())
+    if realtime:
+        from .realtime import check_fps
+
+        realtime = check_fps(realtime)
+    default = spec.default_result_name() + (f"-rt{realtime:g}" if realtime else "")
+    out = Path(out) / (name or default)
     out.mkdir(parents=True, exist_ok=True)
     todo = [s for s in sequences if not is_finished(out, s)]
     done = len(sequences) - len(todo)
@@ -119,14 +152,14 @@ def run_benchmark(spec: TrackerSpec, sequences: list[Sequence], out: str | Path,
         tracker = spec.build() if todo else None
         for seq in todo:
             bar.set_postfix_str(seq.name)
-            results.append(run_sequence(tracker, seq, out))
+            results.append(_run_one(tracker, seq, out, realtime))
             bar.update(1)
     else:
         threads = max(1, (os.cpu_count() or 1) // workers)
         ctx = get_context("spawn")  # torch and fork do not mix
         with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
                                  initargs=(spec, threads)) as pool:
-            futures = {pool.submit(_worker_run, s, str(out)): s for s in todo}
+            futures = {pool.submit(_worker_run, s, str(out), realtime): s for s in todo}
             for fut in as_completed(futures):
                 results.append(fut.result())  # a failed sequence stops the run; finished files stay
                 bar.update(1)

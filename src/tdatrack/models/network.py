@@ -51,7 +51,31 @@ def xcorr_depthwise_taps(x: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
     return out
 
 
-XCORR = {"conv": xcorr_depthwise, "taps": xcorr_depthwise_taps}
+def correlation_kernel(zf: torch.Tensor, search_width: int) -> torch.Tensor:
+    """Template features (B, C, kh, kw) as banded (Toeplitz) matrices (B, C, kh*W, W-kw+1)
+    for :func:`xcorr_depthwise_matmul` with search features of width W: entry
+    ``[b, c, i*W + col, q] = zf[b, c, i, col - q]`` (0 outside the band). It depends
+    on the template only, so a tracker computes it once per target."""
+    b, c, kh, kw = zf.shape
+    ow = search_width - kw + 1
+    d = torch.arange(search_width).reshape(-1, 1) - torch.arange(ow).reshape(1, -1)  # col - q, (W, ow)
+    d = torch.where((d >= 0) & (d < kw), d, torch.full_like(d, kw))  # kw → the zero column
+    zpad = torch.cat([zf, zf.new_zeros(b, c, kh, 1)], dim=-1)
+    return zpad[:, :, :, d.reshape(-1)].reshape(b, c, kh * search_width, ow)
+
+
+def xcorr_depthwise_matmul(x: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
+    """The depth-wise correlation as one Gather and one batched MatMul, with ``kernel``
+    from :func:`correlation_kernel`: no runtime-weight convolution, two operators
+    (what the ONNX export writes by default)."""
+    b, c, h, w = x.shape
+    kh, ow = kernel.shape[2] // w, kernel.shape[3]
+    oh = h - kh + 1
+    rows = (torch.arange(oh).reshape(-1, 1) + torch.arange(kh).reshape(1, -1)).reshape(-1)
+    return x[:, :, rows, :].reshape(b, c, oh, kh * w) @ kernel
+
+
+XCORR = {"conv": xcorr_depthwise, "taps": xcorr_depthwise_taps, "matmul": xcorr_depthwise_matmul}
 
 
 def _tower(dim: int, n: int) -> list[nn.Module]:
@@ -130,8 +154,9 @@ class TCTrackNet(nn.Module):
         self.geometry = Geometry.from_config(cfg)
         self.backbone = TemporalAlexNet(tuple(cfg.channels))
         self.grader = Grader(cfg)
-        # "conv": grouped conv with the template as its weight; "taps": the same maths
-        # with elementwise ops only (what the ONNX export writes)
+        # "conv": grouped conv with the template as its weight; "taps" (elementwise ops
+        # only) and "matmul" (Gather + MatMul on the kernel of ``correlation_kernel``,
+        # which the state then holds instead of zf): the same maths as the ONNX export writes
         self.xcorr = "conv"
         # the official code never trains block1/block2
         for p in list(self.backbone.block1.parameters()) + list(self.backbone.block2.parameters()):

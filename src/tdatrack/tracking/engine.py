@@ -5,14 +5,22 @@ Conv→BatchNorm pairs are folded into single convs and whose conv weights use t
 channels-last layout, which oneDNN runs markedly faster on CPUs. The step itself
 is ``TCTrackNet.step``: no second copy of the maths, outputs equal to float
 rounding (tests check 1e-4).
+
+With ``dtype=torch.bfloat16`` the convolutions (backbone, correlation adapters,
+heads) run in bfloat16, which oneDNN maps to AMX / AVX-512-BF16 on CPUs that have
+them; the temporal calibration, the descriptor windows, the transformer and the
+raw outputs stay float32. Lossy: its accuracy change is measured by
+``benchmarks/deploy_speed.py``.
 """
 
 from __future__ import annotations
 
 import copy
+import types
 
 import torch
 import torch.nn as nn
+import torch.nn.functional as F
 
 from ..models.network import TCTrackNet, TrackState
 
@@ -38,7 +46,48 @@ def _fold_sequentials(module: nn.Module) -> None:
         _fold_sequentials(child)
 
 
-def fuse_for_inference(model: TCTrackNet, channels_last: bool = True) -> TCTrackNet:
+def _lowp_temporal_forward(self, x: torch.Tensor, window: torch.Tensor | None = None):
+    """TemporalAdaptiveConv.forward with the conv in the input's (low) precision and
+    the descriptors / calibration in float32."""
+    b, l, c, h, w = x.shape
+    desc = x.mean(dim=(-2, -1), dtype=torch.float32)
+    alpha, beta, new_window = self.calibration(desc, window)
+    bias = self.bias * (1.0 + beta.reshape(b * l, 1))
+    xs = (x * (1.0 + alpha).to(x.dtype)[..., None, None]).reshape(b * l, c, h, w)
+    out = F.conv2d(xs, self.weight_lowp)
+    return out + bias.to(out.dtype)[:, :, None, None], new_window
+
+
+def _cast_input(module, args):
+    return (args[0].to(module.weight.dtype),) + tuple(args[1:])
+
+
+def _float_output(module, args, out):
+    return out.float()
+
+
+def lower_precision(net: TCTrackNet, dtype: torch.dtype) -> TCTrackNet:
+    """Run the convolutions of a fused network in ``dtype`` (in place)."""
+    bb, gr = net.backbone, net.grader
+    with torch.no_grad():
+        for seq in (bb.block1, bb.block2, bb.block3, bb.b_f1, gr.conv1, gr.conv2, gr.convloc, gr.convcls):
+            seq.to(dtype)
+        bb.b_f2.to(dtype)
+        gr.cls1.to(dtype)
+        gr.cls2.to(dtype)
+        for conv in (bb.temporalconv1, bb.temporalconv2):
+            conv.weight_lowp = conv.weight.detach().to(dtype)
+            conv.forward = types.MethodType(_lowp_temporal_forward, conv)
+    bb.block1[0].register_forward_pre_hook(_cast_input)
+    for m in (gr.convloc, gr.convcls):
+        m[0].register_forward_pre_hook(_cast_input)
+    for m in (gr.conv1, gr.conv2, gr.convloc, gr.cls1, gr.cls2):
+        m.register_forward_hook(_float_output)
+    return net
+
+
+def fuse_for_inference(model: TCTrackNet, channels_last: bool = True,
+                       dtype: torch.dtype = torch.float32) -> TCTrackNet:
     fused = copy.deepcopy(model).eval()
     with torch.no_grad():
         _fold_sequentials(fused)
@@ -51,17 +100,20 @@ def fuse_for_inference(model: TCTrackNet, channels_last: bool = True) -> TCTrack
                 conv.weight.data = conv.weight.data.contiguous(memory_format=torch.channels_last)
     for p in fused.parameters():
         p.requires_grad_(False)
+    if dtype != torch.float32:
+        lower_precision(fused, dtype)
     return fused
 
 
 class FastStep:
     """init/step of a fused copy of the network, inputs in channels-last."""
 
-    def __init__(self, model: TCTrackNet, channels_last: bool | None = None):
+    def __init__(self, model: TCTrackNet, channels_last: bool | None = None, dtype: torch.dtype = torch.float32):
         if channels_last is None:
             channels_last = next(model.parameters()).device.type == "cpu"
         self.channels_last = channels_last
-        self.net = fuse_for_inference(model, channels_last)
+        self.dtype = dtype
+        self.net = fuse_for_inference(model, channels_last, dtype)
 
     def _fmt(self, x: torch.Tensor) -> torch.Tensor:
         return x.contiguous(memory_format=torch.channels_last) if self.channels_last else x

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -49,32 +50,59 @@ def validate_box(box, image_shape, what: str = "init box") -> tuple[float, float
 class Tracker:
     """TDA-Track / TCTrack online tracker around a :class:`TCTrackNet`."""
 
-    def __init__(self, model, config: TrackConfig | None = None, device: str | torch.device | None = None,
-                 fast: bool = True, exact: bool = False):
+    def __init__(self, model=None, config: TrackConfig | None = None, device: str | torch.device | None = None,
+                 fast: bool = True, exact: bool = False, *, engine=None, geometry: Geometry | None = None,
+                 precision: str = "fp32"):
         """``fast``: the fused channels-last engine (default). ``exact``: the official
-        op order, bit-identical to the official tracker (implies ``fast=False``)."""
-        self.device = torch.device(device) if device is not None else next(model.parameters()).device
-        self.model = model.to(self.device).eval()
+        op order, bit-identical to the official tracker (implies ``fast=False``).
+        ``precision``: "fp32", or "bf16" for the fast engine in bfloat16 (AMX /
+        AVX-512-BF16 CPUs, GPUs).
+
+        ``engine``: any object with ``init(z, x0) -> state`` and ``step(state, x) ->
+        (raw maps, state)`` (and optionally ``prepare(crop)`` turning an HxWx3 crop
+        into its input), e.g. :class:`tdatrack.export.runtime.OnnxEngine`; then no
+        torch model is needed, only the ``geometry`` (taken from the engine when it
+        has one).
+        """
         self.config = config or TrackConfig()
-        self.geometry: Geometry = model.geometry
+        self.model = None
+        if engine is not None:
+            self.engine = engine
+            self.model = model  # kept for reference only: the engine runs the network
+            geometry = geometry or getattr(engine, "geometry", None) or getattr(model, "geometry", None)
+            if geometry is None:
+                raise TdaError("Tracker with an engine and no model needs the geometry")
+            self.geometry: Geometry = geometry
+            self.device = torch.device(device) if device is not None else torch.device("cpu")
+        else:
+            if model is None:
+                raise TdaError("Tracker needs a model or an engine")
+            self.device = torch.device(device) if device is not None else next(model.parameters()).device
+            self.model = model.to(self.device).eval()
+            self.geometry = model.geometry
+            self.engine = None
+            if precision not in ("fp32", "bf16"):
+                raise TdaError(f"--precision for the torch back-end must be fp32 or bf16, got {precision!r}")
+            if exact:
+                from ..models.network import set_exact_numerics
+
+                set_exact_numerics(self.model, True)
+                fast = False
+            if precision != "fp32" and not fast:
+                raise TdaError(f"--precision {precision} needs the fast engine (not --exact)")
+            if fast:
+                from .engine import FastStep
+
+                self.engine = FastStep(self.model, dtype=torch.bfloat16 if precision == "bf16" else torch.float32)
         self.window = self.geometry.hanning().reshape(-1)
-        self.engine = None
-        if exact:
-            from ..models.network import set_exact_numerics
-
-            set_exact_numerics(self.model, True)
-            fast = False
-        if fast:
-            from .engine import FastStep
-
-            self.engine = FastStep(self.model)
         self.state = None
         self.last: dict = {}
+        self.timings: dict[str, float] = {}
 
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_checkpoint(cls, checkpoint: str | Path | None = None, device: str | None = None, fast: bool = True,
-                        exact: bool = False, **track_overrides) -> "Tracker":
+                        exact: bool = False, precision: str = "fp32", **track_overrides) -> "Tracker":
         """Load a project checkpoint (a path or the name of a shipped model).
 
         ``track_overrides`` replace tracking hyper-parameters, e.g. ``penalty_k=0.06``.
@@ -85,20 +113,30 @@ class Tracker:
         path = resolve_checkpoint(checkpoint)
         state, cfg, _ = load_checkpoint(path)
         model = build_model(state, cfg, str(path))
-        track = cfg.track
-        if track_overrides:
-            names = {f.name for f in dataclasses.fields(TrackConfig)}
-            bad = sorted(set(track_overrides) - names)
-            if bad:
-                raise TdaError(f"unknown tracking parameter {bad[0]!r} (known: {', '.join(sorted(names))})")
-            track = dataclasses.replace(track, **track_overrides)
+        track = _override(cfg.track, track_overrides)
         device = resolve_device(device)
-        return cls(model, track, device=device, fast=fast, exact=exact)
+        return cls(model, track, device=device, fast=fast, exact=exact, precision=precision)
+
+    @classmethod
+    def from_onnx(cls, onnx_dir: str | Path, precision: str = "fp32", provider: str = "cpu",
+                  threads: int | None = None, **track_overrides) -> "Tracker":
+        """A tracker on an ONNX export folder (``tdatrack export``) run by ONNX Runtime;
+        the tracking hyper-parameters come from the export's metadata."""
+        from ..export.runtime import OnnxEngine
+
+        engine = OnnxEngine(onnx_dir, precision=precision, provider=provider, threads=threads)
+        track = _override(engine.config.track, track_overrides)
+        return cls(None, track, engine=engine, geometry=engine.geometry)
 
     # ------------------------------------------------------------------ helpers
     def _to_tensor(self, crop: np.ndarray) -> torch.Tensor:
         t = torch.from_numpy(crop).to(self.device).permute(2, 0, 1).unsqueeze(0)
         return t.float()
+
+    def _input(self, crop: np.ndarray):
+        """A crop as the engine's input (a torch tensor unless the engine prepares its own)."""
+        prepare = getattr(self.engine, "prepare", None)
+        return prepare(crop) if prepare is not None else self._to_tensor(crop)
 
     def _search_size(self, image_shape) -> float:
         c = self.config
@@ -120,7 +158,7 @@ class Tracker:
         z = get_subwindow(image, self.center, geo.exemplar_size, self.s_z0, self.pad)
         s_x = self.s_z0 * geo.instance_size / geo.exemplar_size
         x0 = get_subwindow(image, self.center, geo.instance_size, round(s_x), self.pad)
-        zt, xt = self._to_tensor(z), self._to_tensor(x0)
+        zt, xt = self._input(z), self._input(x0)
         if self.engine is not None:
             self.state = self.engine.init(zt, xt)
         else:
@@ -131,22 +169,27 @@ class Tracker:
     def track(self, image: np.ndarray) -> tuple[tuple[float, float, float, float], float]:
         if self.state is None:
             raise TdaError("Tracker.track called before Tracker.init")
+        t0 = time.perf_counter()
         image = _validate_image(image)
         c, geo = self.config, self.geometry
         s_z = self._search_size(image.shape)
         scale_z = geo.exemplar_size / s_z
         s_x = s_z * geo.instance_size / geo.exemplar_size
         crop = get_subwindow(image, self.center, geo.instance_size, round(s_x), self.pad)
-        xt = self._to_tensor(crop)
+        xt = self._input(crop)
+        t1 = time.perf_counter()
         if self.engine is not None:
             out, self.state = self.engine.step(self.state, xt)
         else:
             out, self.state = self.model.step(self.state, xt)
-        cls = out["cls"][0].float().cpu().numpy()
-        cen = out["cen"][0].float().cpu().numpy().reshape(-1)
-        loc = out["loc"][0].float().cpu().numpy()
+        cls = _numpy(out["cls"][0])
+        cen = _numpy(out["cen"][0]).reshape(-1)
+        loc = _numpy(out["loc"][0])
+        t2 = time.perf_counter()
         self.last = {"cls": cls, "cen": cen.reshape(1, *cls.shape[1:]), "loc": loc, "crop": crop}
         box, score = self._postprocess(cls, cen, loc, scale_z, image.shape)
+        # seconds spent in each stage of this call (benchmarks read them)
+        self.timings = {"crop": t1 - t0, "network": t2 - t1, "post": time.perf_counter() - t2}
         return box, score
 
     def _postprocess(self, cls, cen, loc, scale_z, image_shape):
@@ -190,6 +233,22 @@ class Tracker:
         self.size = np.array([width, height])
         self.last["best"] = best
         return (float(cx - width / 2), float(cy - height / 2), float(width), float(height)), float(score[best])
+
+
+def _numpy(a) -> np.ndarray:
+    if isinstance(a, np.ndarray):
+        return a.astype(np.float32, copy=False)
+    return a.float().cpu().numpy()
+
+
+def _override(track: TrackConfig, overrides: dict) -> TrackConfig:
+    if not overrides:
+        return track
+    names = {f.name for f in dataclasses.fields(TrackConfig)}
+    bad = sorted(set(overrides) - names)
+    if bad:
+        raise TdaError(f"unknown tracking parameter {bad[0]!r} (known: {', '.join(sorted(names))})")
+    return dataclasses.replace(track, **overrides)
 
 
 def resolve_device(device: str | None) -> str:
