@@ -315,6 +315,12 @@ def test_bad_training_input(tmp_path):
     with pytest.raises(TdaError, match="no usable track"):
         _clean_tracks(empty.videos, "empty")
     assert load_train_config("paper").optim.epochs == 25
+    # the baseline does not need (missing) target data
+    base = load_train_config("cpu-tiny", [f"out={tmp_path}", "da.enabled=false",
+                                          f"data.target.0.root={tmp_path / 'no-night'}"])
+    base.data.source = []
+    with pytest.raises(TdaError, match="data.source is empty"):
+        Trainer(base, device="cpu", progress=False)
 
 
 def test_crop_cache_reads_both_layouts(tmp_path):

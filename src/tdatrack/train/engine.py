@@ -131,8 +131,9 @@ class Trainer:
     def _open_sets(self) -> dict:
         from ..data.train_sets import open_train_set
 
-        out = {}
-        for domain in ("source", "target"):
+        out = {"target": []}
+        # the baseline never reads the target domain: its data need not exist
+        for domain in ("source", "target") if self.cfg.da.enabled else ("source",):
             specs = getattr(self.cfg.data, domain)
             sets = []
             for spec in specs:
