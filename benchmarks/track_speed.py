@@ -21,28 +21,8 @@ import time
 import types
 from pathlib import Path
 
-import cv2
-import numpy as np
 import torch
 
-
-
-def make_frames(n: int, size: tuple[int, int], seed: int = 0):
-    """A textured scene with a moving bright target: every crop differs."""
-    rng = np.random.default_rng(seed)
-    w, h = size
-    base = cv2.GaussianBlur(rng.integers(0, 255, (h, w, 3), dtype=np.uint8), (0, 0), 3)
-    frames, boxes = [], []
-    bw, bh = w // 16, h // 12
-    for i in range(n):
-        img = np.roll(base, i, axis=1).copy()
-        cx = w / 2 + w / 4 * np.sin(i / 20)
-        cy = h / 2 + h / 5 * np.cos(i / 25)
-        x, y = int(cx - bw / 2), int(cy - bh / 2)
-        cv2.rectangle(img, (x, y), (x + bw, y + bh), (230, 230, 230), -1)
-        frames.append(img)
-        boxes.append((x, y, bw, bh))
-    return frames, boxes
 
 
 def time_ours(tracker, frames, box, warmup: int = 5):
@@ -58,7 +38,6 @@ def time_ours(tracker, frames, box, warmup: int = 5):
 
 def stages(tracker, frames, box, reps: int = 15):
     """Median ms of each stage of one tracking step (fast engine)."""
-    from tdatrack.geometry import decode_loc  # noqa: F401
     from tdatrack.tracking.crop import get_subwindow
 
     tracker.init(frames[0], box)
@@ -141,6 +120,7 @@ def main():
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
+    from tdatrack.evaluation.speed import synthetic_frames
     from tdatrack.models.init import input_sensitive_init_ as fanin_init_
     from tdatrack.config import ModelConfig, TrackConfig
     from tdatrack.models.network import TCTrackNet
@@ -153,7 +133,7 @@ def main():
         net, tcfg = fanin_init_(TCTrackNet(ModelConfig(legacy_layout=True))).eval(), TrackConfig(score_mode="legacy")
     print(f"torch {torch.__version__}, {args.threads} threads, CPU capability {torch.backends.cpu.get_cpu_capability()}")
     for size in ((640, 360), (1280, 720)):
-        frames, boxes = make_frames(args.frames, size)
+        frames, boxes = synthetic_frames(args.frames, size, night=False)
         fast = Tracker(net, tcfg, device="cpu", fast=True)
         with torch.inference_mode():
             t_fast = time_ours(fast, frames, boxes[0])

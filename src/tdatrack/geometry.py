@@ -8,6 +8,7 @@ from their difference, and the 11x11 grid from the stride-2 ``conv2``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -78,6 +79,16 @@ class Geometry:
         x, y = np.meshgrid(ij, ij)
         return x, y
 
+    @cached_property
+    def cell_offsets(self) -> tuple[np.ndarray, np.ndarray]:
+        """(x, y) of every cell relative to the crop centre, flattened: computed once,
+        not on every tracked frame."""
+        gx, gy = self.grid()
+        c = self.instance_size // 2
+        x, y = gx.reshape(-1) - c, gy.reshape(-1) - c
+        x.flags.writeable = y.flags.writeable = False
+        return x, y
+
     def hanning(self) -> np.ndarray:
         w = np.hanning(self.score_size)
         return np.outer(w, w)
@@ -94,10 +105,7 @@ def decode_loc(loc: np.ndarray, geo: Geometry) -> np.ndarray:
     v[v <= -1] = -0.99
     v[v >= 1] = 0.99
     d = np.arctanh(v) * geo.scale
-    gx, gy = geo.grid()
-    centre = geo.instance_size // 2
-    x = gx.reshape(-1) - centre
-    y = gy.reshape(-1) - centre
+    x, y = geo.cell_offsets
     w = d[0] + d[1]
     h = d[2] + d[3]
     out = np.empty((d.shape[1], 4))

@@ -21,15 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import TdaError
+from ..fileio import atomic_write_bytes
 from .benchmarks import IMAGE_EXTENSIONS, read_gt
 
 VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".mpg", ".mpeg", ".webm")
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    from ..evaluation.report import atomic_write_bytes
-
-    atomic_write_bytes(path, data)
 
 
 def _sources(videos: list[str | Path]) -> dict[str, Path]:
@@ -116,7 +111,7 @@ def build_benchmark(out: str | Path, videos: list[str | Path], annotations: list
                 ok, buf = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality])
                 if not ok:
                     raise TdaError(f"sequence {name!r}: cannot encode frame {n + 1}")
-                _atomic_write(folder / f"{n + 1:06d}.jpg", buf.tobytes())
+                atomic_write_bytes(folder / f"{n + 1:06d}.jpg", buf.tobytes())
                 box = gt[n]
                 if np.all(np.isfinite(box)) and box[2] > 0 and box[3] > 0:
                     lum[n] = box_luminance(frame, box)
@@ -125,11 +120,11 @@ def build_benchmark(out: str | Path, videos: list[str | Path], annotations: list
             source.close()
         if n < len(gt):
             raise TdaError(f"sequence {name!r}: {len(gt)} annotation lines but only {n} frames in {src}")
-        _atomic_write(out / "anno" / f"{name}.txt",
+        atomic_write_bytes(out / "anno" / f"{name}.txt",
                       "".join(",".join(_fmt(v) for v in row) + "\n" for row in gt).encode())
         attributes[name] = compute_attributes(gt, fps=source.fps, luminance=lum)
         rows.append({"name": name, "frames": len(gt), "attributes": attributes[name]})
-    _atomic_write(attrs_path, (json.dumps(attributes, indent=1, sort_keys=True) + "\n").encode())
+    atomic_write_bytes(attrs_path, (json.dumps(attributes, indent=1, sort_keys=True) + "\n").encode())
     return rows
 
 

@@ -137,7 +137,7 @@ class TrackingSamples(torch.utils.data.Dataset):
         tdraw = (1 + rng.uniform(-1, 1) * ta.scale, 1 + rng.uniform(-1, 1) * ta.scale,
                  rng.uniform(-1, 1) * ta.shift, rng.uniform(-1, 1) * ta.shift)
         pad = zimg.mean(axis=(0, 1))
-        z, _ = _warp(zimg, zbox, e, e * CACHE_EXEMPLAR / e, tdraw, pad)  # window of 127 cache px → e px
+        z, _ = _warp(zimg, zbox, e, CACHE_EXEMPLAR, tdraw, pad)  # the context square (127 cache px) → e px
         z = z.astype(np.float32)
         if rng.random() < ta.color:
             z = _color(z, rng)

@@ -15,7 +15,6 @@ Readers:
 from __future__ import annotations
 
 import json
-import os
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +23,7 @@ import cv2
 import numpy as np
 
 from ..errors import TdaError
+from ..fileio import atomic_write_bytes, atomic_write_text
 from ..tracking.crop import context_size, get_subwindow
 
 CACHE_SIZE = 511  # side of a cached search crop
@@ -199,9 +199,7 @@ def _crop_video(args):
             continue  # resumable
         crop = cache_crop(seq.load_frame(i), box, context_amount)
         ok, buf = cv2.imencode(".jpg", crop)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_bytes(buf.tobytes())
-        os.replace(tmp, path)
+        atomic_write_bytes(path, buf.tobytes())
     return name, {"00": frames} if frames else None
 
 
@@ -231,8 +229,4 @@ def build_crop_cache(root: str | Path, out: str | Path, dataset: str | None = No
                 index[name] = tracks
             bar.update(1)
     bar.close()
-    path = out / "train.json"
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(index))
-    os.replace(tmp, path)
-    return path
+    return atomic_write_text(out / "train.json", json.dumps(index))

@@ -12,45 +12,19 @@ import html
 import io
 import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
+from ..fileio import atomic_write_bytes, atomic_write_text  # noqa: F401
 from .metrics import PRECISION_INDEX, TrackerResult, attribute_breakdown, attribute_subsets, per_frame, thresholds
-
-_UMASK = os.umask(0)
-os.umask(_UMASK)
 
 METRIC_LABELS = {"success": "Success", "precision": "Precision", "norm_precision": "Norm. precision"}
 
 
 # ----------------------------------------------------------------------------- files
-
-
-def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual file mode
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
-
-
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    return atomic_write_bytes(path, text.encode("utf-8"))
 
 
 # ----------------------------------------------------------------------------- tables

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import TdaError
+from ..fileio import atomic_write_text
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg", ".wmv", ".flv", ".ts")
 CROP_SIZE, EXEMPLAR, CONTEXT = 511, 127, 0.5
@@ -193,15 +194,8 @@ def _detector(opts: MineOptions):
 # ----------------------------------------------------------------------------- file helpers
 
 
-def _atomic_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.partial")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def _atomic_json(path: Path, data) -> None:
-    _atomic_text(path, json.dumps(data, indent=1, sort_keys=True) + "\n")
+    atomic_write_text(path, json.dumps(data, indent=1, sort_keys=True) + "\n")
 
 
 def _replace_dir(tmp: Path, final: Path) -> None:
@@ -379,7 +373,7 @@ def mine_video(video: VideoInput, opts: MineOptions, out: Path, detector=None, o
                                                    round(float(b[0] + b[2]), 2), round(float(b[1] + b[3]), 2)]
                                    for f, b in zip(t.frames, t.boxes)} for t in trajs}
     # outputs in order; the part file last
-    _atomic_text(out / "tracks" / f"{video.name}.txt", mot_lines(trajs))
+    atomic_write_text(out / "tracks" / f"{video.name}.txt", mot_lines(trajs))
     if crop_tmp is not None:
         _replace_dir(crop_tmp, out / "crop511" / video.name)
     elif (out / "crop511" / video.name).exists():
@@ -591,7 +585,7 @@ def finalize(out: str | Path, videos: list[str] | None = None) -> dict:
     _atomic_json(out / "train.json", index)
     report = _report(parts, failed, missing, missing_shards)
     _atomic_json(out / "report.json", report)
-    _atomic_text(out / "report.md", _report_md(report))  # last
+    atomic_write_text(out / "report.md", _report_md(report))  # last
     return report
 
 

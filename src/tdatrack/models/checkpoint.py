@@ -10,8 +10,6 @@ all a user passes.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -19,27 +17,13 @@ import torch
 
 from ..config import ModelConfig, TrackConfig, TrackerConfig, from_dict, to_dict
 from ..errors import TdaError
+from ..fileio import atomic_write  # noqa: F401  (re-exported: callers import it from here)
 
 FORMAT = "tdatrack-checkpoint"
 VERSION = 1
 
 # modules the official network registers but never calls (spec §1.2)
 _OFFICIAL_UNUSED = ("cross_attn.", "norm0.", "multihead_attn2.", "decoder.layers.{}.norm3.")
-
-
-def atomic_write(path: Path, write) -> None:
-    """Write through a temp file in the same folder, then rename: never a half file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def save_checkpoint(path: str | Path, state_dict: dict[str, torch.Tensor], config: TrackerConfig,

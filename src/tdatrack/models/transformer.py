@@ -42,20 +42,16 @@ class Attention(nn.Module):
                 self.in_proj_bias, None, None, False, self.dropout, self.out_proj.weight, self.out_proj.bias,
                 training=self.training, need_weights=True)
             return out.transpose(0, 1)
-        wq, wk, wv = self.in_proj_weight.chunk(3)
-        bq, bk, bv = self.in_proj_bias.chunk(3)
+        w, bias = self.in_proj_weight, self.in_proj_bias
         if q is k and k is v:  # self-attention: one matmul for q, k, v
-            qkv = F.linear(q, self.in_proj_weight, self.in_proj_bias)
-            qh, kh, vh = qkv.view(b, s, 3, h, c // h).permute(2, 0, 3, 1, 4)
+            qh, kh, vh = F.linear(q, w, bias).view(b, s, 3, h, c // h).permute(2, 0, 3, 1, 4)
+        elif k is v:  # cross-attention: k and v weights are one contiguous slice, no copy
+            qh = F.linear(q, w[:c], bias[:c]).view(b, s, h, c // h).transpose(1, 2)
+            kh, vh = F.linear(k, w[c:], bias[c:]).view(b, k.shape[1], 2, h, c // h).permute(2, 0, 3, 1, 4)
         else:
-            qh = F.linear(q, wq, bq).view(b, s, h, c // h).transpose(1, 2)
-            kv = torch.cat([wk, wv]) if k is v else None
-            if kv is not None:
-                kvh = F.linear(k, kv, torch.cat([bk, bv]))
-                kh, vh = kvh.view(b, k.shape[1], 2, h, c // h).permute(2, 0, 3, 1, 4)
-            else:
-                kh = F.linear(k, wk, bk).view(b, k.shape[1], h, c // h).transpose(1, 2)
-                vh = F.linear(v, wv, bv).view(b, v.shape[1], h, c // h).transpose(1, 2)
+            qh = F.linear(q, w[:c], bias[:c]).view(b, s, h, c // h).transpose(1, 2)
+            kh = F.linear(k, w[c:2 * c], bias[c:2 * c]).view(b, k.shape[1], h, c // h).transpose(1, 2)
+            vh = F.linear(v, w[2 * c:], bias[2 * c:]).view(b, v.shape[1], h, c // h).transpose(1, 2)
         p = self.dropout if self.training else 0.0
         out = F.scaled_dot_product_attention(qh, kh, vh, dropout_p=p)
         return self.out_proj(out.transpose(1, 2).reshape(b, s, c))
