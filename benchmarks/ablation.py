@@ -43,12 +43,18 @@ def main():
     ap.add_argument("--preset", default="cpu-tiny")
     ap.add_argument("--work", default="runs/ablation")
     ap.add_argument("--md", default=str(Path(__file__).with_name("ablation.md")))
+    ap.add_argument("--rows", nargs="+", choices=list(ROWS), default=list(ROWS), help="rows to run (default: all)")
+    ap.add_argument("--peers", nargs="*", default=[], help="OpenCV peers scored on the same scenes (csrt kcf ...)")
     ap.add_argument("overrides", nargs="*")
     args = ap.parse_args()
     work = Path(args.work)
     scores: dict[str, dict[str, list[float]]] = {}
     times: dict[str, list[float]] = {}
-    for row, extra in ROWS.items():
+    rows = [r for r in ROWS if r in args.rows]
+    if "Baseline" not in rows:
+        rows.insert(0, "Baseline")  # the reference of the relative column
+    for row in rows:
+        extra = ROWS[row]
         for seed in args.seeds:
             tag = f"{row.replace('+', 'p')}-s{seed}"
             out = work / tag
@@ -70,18 +76,34 @@ def main():
                 for m in ("success", "precision", "norm_precision"):
                     scores.setdefault(row, {}).setdefault(f"{domain}_{m}", []).append(r[m])
 
+    peers = {}
+    for p in args.peers:
+        for domain in ("night", "day"):
+            res = work / "results" / domain
+            sh("test", "--tracker", p, "--name", p.upper(), "--root", f"{args.test}/{domain}", "--out", str(res))
+            js = work / f"{p}-{domain}.json"
+            sh("eval", "--root", f"{args.test}/{domain}", "--results", str(res), "--trackers", p.upper(),
+               "--json", str(js))
+            r = json.loads(js.read_text())["trackers"][p.upper()]
+            for m in ("success", "precision", "norm_precision"):
+                peers.setdefault(p, {})[f"{domain}_{m}"] = [r[m]]
+
     def fmt(v):
         return f"{statistics.mean(v):.3f}" + (f" ± {statistics.pstdev(v):.3f}" if len(v) > 1 else "")
 
     base = statistics.mean(scores["Baseline"]["night_success"])
     lines = ["| row | night success | night prec@20 | night norm. prec | day success | vs baseline (night success) | train time |",
              "|---|---|---|---|---|---|---|"]
-    for row in ROWS:
+    for row in rows:
         s = scores[row]
         rel = 100 * (statistics.mean(s["night_success"]) / base - 1) if base > 0 else float("nan")
         lines.append(f"| {row} | {fmt(s['night_success'])} | {fmt(s['night_precision'])} | "
                      f"{fmt(s['night_norm_precision'])} | {fmt(s['day_success'])} | {rel:+.1f}% | "
                      f"{statistics.mean(times[row]) / 60:.0f} min |")
+    for p, s in peers.items():
+        rel = 100 * (s["night_success"][0] / base - 1) if base > 0 else float("nan")
+        lines.append(f"| {p.upper()} (OpenCV, for reference) | {fmt(s['night_success'])} | {fmt(s['night_precision'])} | "
+                     f"{fmt(s['night_norm_precision'])} | {fmt(s['day_success'])} | {rel:+.1f}% | - |")
     table = "\n".join(lines)
     print(table)
     cmd = " ".join(sys.argv)

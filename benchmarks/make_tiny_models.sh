@@ -1,25 +1,26 @@
 #!/usr/bin/env bash
-# Reproduces the shipped models tda-tiny and baseline-tiny, and their night scores.
+# Reproduces the shipped models tda-tiny and baseline-tiny, the ablation rows beside them
+# and their night scores (benchmarks/ablation.md):
 #   bash benchmarks/make_tiny_models.sh [WORKDIR]
-# Everything runs on the CPU; times on 2 cores are in benchmarks/ablation.md.
+# Everything runs on the CPU (2 cores: about 75 minutes in all); same seeds, same weights.
 set -euo pipefail
 W="${1:-.}"
-cd "$W"
+HERE="$(cd "$(dirname "$0")" && pwd)"
+mkdir -p "$W" && cd "$W"
 # training scenes (day = labelled source, night = unlabelled target) and unseen test scenes
 tdatrack synth data/synth-train --sequences 24 --frames 150 --domain both --size 640x360 --seed 100
 tdatrack synth data/synth-test --sequences 8 --frames 150 --domain both --size 640x360 --seed 9000
-# pseudo-labels for the night target: prompt-driven mining with the offline detector
-tdatrack mine --videos data/synth-train/night/data_seq --prompt "car. person. bicycle" --detector yolox \
-    --weights "${YOLOX_ONNX:-../shared/models/yolox-nano/yolox_nano.onnx}" --out data/mined
-tdatrack train --config tda-tiny
-tdatrack train --config baseline-tiny
-for m in tda-tiny baseline-tiny; do
-  tdatrack test --checkpoint runs/$m/model.pt --name $m --root data/synth-test/night --out results/night
-  tdatrack test --checkpoint runs/$m/model.pt --name $m --root data/synth-test/day --out results/day
-done
-for p in csrt kcf; do
-  tdatrack test --tracker $p --root data/synth-test/night --out results/night
-  tdatrack test --tracker $p --root data/synth-test/day --out results/day
-done
-tdatrack eval --root data/synth-test/night --results results/night
-tdatrack eval --root data/synth-test/day --results results/day
+# pseudo-labels for the night target: prompt-driven mining. No open-vocabulary detector's
+# weights exist offline and YOLOX-Nano recognises 7 % of the synthetic sprites
+# (benchmarks/mining.md), so the detections are the night GT through the simulated
+# night-detector failure model (misses, jitter, low scores, clutter, a persistent lamp);
+# association, post-processing and crops are the real `tdatrack mine` pipeline.
+# With a detector that works on your data: --detector grounding-dino --weights DIR.
+tdatrack mine --videos data/synth-train/night/data_seq --prompt "object" --detector simulated \
+    --gt data/synth-train/night --out data/mined
+# the four rows of Table III, same budget each (the tda-tiny recipe); Baseline and TDA are
+# baseline-tiny and tda-tiny
+python "$HERE/ablation.py" --train-day data/synth-train/day --mined data/mined/crop511 \
+    --test data/synth-test --seeds 123456 --preset tda-tiny --work runs/ablation --peers csrt kcf
+cp runs/ablation/TDA-s123456/model.pt tda-tiny.pt
+cp runs/ablation/Baseline-s123456/model.pt baseline-tiny.pt

@@ -8,10 +8,9 @@ remain — the generator's own rule). This uses the Scene's private helpers
 (_agent_affine, _warp_sprite, occ): a benchmark, not library code.
 
 Detectors:
-* ``simulated``: GT boxes through a night-detector failure model — missed frames in runs (a
-  two-state Markov chain, ~25 % missed), centre/size jitter, scores spread low (≈40 % under the
-  0.45 high threshold), small objects missed more, duplicate boxes, random false positives
-  (mostly low score) and a persistent one fixed in the world (a street lamp);
+* ``simulated``: GT boxes through the night-detector failure model of
+  ``tdatrack.mining.simulated`` (also ``tdatrack mine --detector simulated``), with the
+  persistent false positive fixed in the world (a street lamp);
 * ``yolox``: the offline backend (YOLOX-Nano, prompt = the scene's kind), when
   $TDATRACK_SHARED/models/yolox-nano is present.
 
@@ -43,6 +42,7 @@ sys.path.insert(0, str(HERE.parent / "src"))
 from tdatrack.data.synth import Scene, scene_seed  # noqa: E402
 from tdatrack.mining.association import AssociationConfig, Associator, per_frame_tracks  # noqa: E402
 from tdatrack.mining.detectors import Detections  # noqa: E402
+from tdatrack.mining.simulated import simulate_detections  # noqa: E402
 from tdatrack.mining.trajectories import PostConfig, postprocess, raw_to_trajectories  # noqa: E402
 
 PROMPTS = {"car": "car", "person": "person", "bike": "bicycle"}
@@ -120,52 +120,7 @@ def render_cached(cache: Path, index: int, seed: int, frames: int, size) -> dict
 
 
 def simulate(meta: dict, rng: np.random.Generator) -> list[Detections]:
-    gt = meta["gt"]
-    T, n, _ = gt.shape
-    W, H = meta["size"]
-    missed = np.zeros(n, bool)
-    out = []
-    med = np.nanmedian(gt[..., 2:].reshape(-1, 2), 0)
-    for t in range(T):
-        boxes, scores = [], []
-        for j in range(n):
-            b = gt[t, j]
-            if not np.isfinite(b[0]):
-                missed[j] = False
-                continue
-            small = float(np.clip(1.0 - np.sqrt(b[2] * b[3]) / 30.0, 0, 0.5))  # tiny: harder
-            p_miss = (0.6 if missed[j] else 0.12) + 0.3 * small
-            missed[j] = rng.random() < p_miss
-            if missed[j]:
-                continue
-            w = b[2] * np.exp(rng.normal(0, 0.08))
-            h = b[3] * np.exp(rng.normal(0, 0.08))
-            cx = b[0] + b[2] / 2 + rng.normal(0, 0.06) * b[2]
-            cy = b[1] + b[3] / 2 + rng.normal(0, 0.06) * b[3]
-            if rng.random() < 0.05:  # a part of the object only
-                w, h = w * 0.6, h * 0.6
-            s = float(np.clip(rng.normal(0.55, 0.2) - 0.3 * small, 0.02, 0.99))
-            boxes.append([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2])
-            scores.append(s)
-            if rng.random() < 0.05:  # NMS residue: a shifted duplicate
-                d = 0.25 * np.array([w, h, w, h]) * rng.normal(0, 1, 4)
-                boxes.append(list(np.array(boxes[-1]) + d))
-                scores.append(s * 0.6)
-        for _ in range(rng.poisson(1.5)):  # clutter: lamps, reflections, noise
-            w, h = med * np.exp(rng.normal(0, 0.4, 2))
-            x, y = rng.uniform(0, W - w), rng.uniform(0, H - h)
-            boxes.append([x, y, x + w, y + h])
-            scores.append(float(rng.uniform(0.3, 0.75) if rng.random() < 0.1 else rng.uniform(0.02, 0.4)))
-        lx, ly = meta["lamp"][t]
-        if 0 < lx < W and 0 < ly < H and rng.random() < 0.5:  # a lamp that looks like the class
-            w, h = med * 0.9
-            boxes.append([lx - w / 2, ly - h / 2, lx + w / 2, ly + h / 2])
-            scores.append(float(rng.uniform(0.3, 0.6)))
-        b = np.array(boxes, float).reshape(-1, 4)
-        b[:, 0::2] = b[:, 0::2].clip(0, W)
-        b[:, 1::2] = b[:, 1::2].clip(0, H)
-        out.append(Detections(b, scores, np.zeros(len(scores))))
-    return out
+    return simulate_detections(meta["gt"], tuple(meta["size"]), rng, lamp=np.asarray(meta["lamp"], float))
 
 
 def yolox_detections(meta: dict, detector) -> tuple[list[Detections], float]:

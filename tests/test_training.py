@@ -180,12 +180,13 @@ def _fixed_batch(trainer, domain):
     return trainer._to(next(iter(loader)))
 
 
-@pytest.mark.parametrize("mode", ["baseline", "tc", "plain", "legacy"])
+@pytest.mark.parametrize("mode", ["baseline", "tc", "tc-two-pass", "plain", "legacy"])
 def test_steps_change_the_weights_and_lower_the_loss(tmp_path, mode):
     cfg = small_cfg(tmp_path, da=mode != "baseline", kind="plain" if mode == "plain" else "tc",
                     freeze_epochs=0, batch_size=4)
     cfg.optim.base_lr = 0.005
     cfg.da.legacy_grl = mode == "legacy"
+    cfg.da.joint_bn = mode != "tc-two-pass"
     tr = Trainer(cfg, device="cpu", sets=sets(), progress=False)
     tr._set_mode(1)
     tr._build_optimizer(1)
@@ -203,6 +204,24 @@ def test_steps_change_the_weights_and_lower_the_loss(tmp_path, mode):
     if mode != "baseline":
         assert "adv" in logs and "d_loss" in logs
         assert any(not torch.equal(v, d_before[k]) for k, v in tr.discs.state_dict().items())
+
+
+@pytest.mark.parametrize("joint", [True, False])
+def test_batchnorm_sees_both_domains_in_one_pass(tmp_path, joint):
+    cfg = small_cfg(tmp_path, freeze_epochs=0, batch_size=4)
+    cfg.da.joint_bn = joint
+    tr = Trainer(cfg, device="cpu", sets=sets(), progress=False)
+    tr._set_mode(1)
+    tr._build_optimizer(1)
+    s, t = _fixed_batch(tr, "source"), _fixed_batch(tr, "target")
+    seen = []
+    bn = next(m for m in tr.model.backbone.modules() if isinstance(m, torch.nn.BatchNorm2d))
+    hook = bn.register_forward_hook(lambda m, i, o: seen.append(i[0].shape[0]))
+    tr.step(s, t)
+    hook.remove()
+    n, frames = s["template"].shape[0], s["search"].shape[1]
+    # template call then the search frames; one pass holds both domains, else one pass each
+    assert seen == ([2 * n, 2 * n * frames] if joint else [n, n * frames, n, n * frames])
 
 
 def test_frozen_parts_get_no_gradient(tmp_path):
@@ -352,3 +371,26 @@ def test_crop_cache_reads_both_layouts(tmp_path):
     assert abs((box[0] + box[2]) / 2 - 255) < 1e-9
     with pytest.raises(TdaError, match="index not found"):
         CropCache(tmp_path / "elsewhere" / "crop511") if (tmp_path / "elsewhere" / "crop511").mkdir(parents=True) is None else None
+
+
+@pytest.mark.parametrize("legacy", [False, True])
+def test_saturated_regression_cells_still_learn(legacy):
+    from tdatrack.geometry import Geometry
+    from tdatrack.train.losses import iou_discle_losses
+
+    from tdatrack.config import ModelConfig
+
+    geo = Geometry.from_config(ModelConfig())
+    n = geo.score_size
+    label = torch.full((1, 4, n, n), 0.2)
+    weight = torch.zeros(1, n, n)
+    weight[0, n // 2, n // 2] = 1.0
+    pred = torch.full((1, 4, n, n), 0.2)
+    pred[0, 0, n // 2, n // 2] = 1.5  # pushed past the decoder's range by one large step
+    pred.requires_grad_(True)
+    iou, dis = iou_discle_losses(pred, label, weight, geo, saturated_grad=not legacy)
+    (iou + dis).backward()
+    g = pred.grad[0, 0, n // 2, n // 2]
+    # the value is clamped either way (same loss); only the fix lets the gradient pull it back
+    assert float(iou) > 0.1
+    assert (g == 0) if legacy else (g > 0)

@@ -23,7 +23,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    import cv2
     import numpy as np
 
     from ..data.benchmarks import open_benchmark
@@ -43,13 +42,14 @@ def run(args) -> int:
     ckpts = args.checkpoint or [n for n in ("tda-tiny", "baseline-tiny") if n in shipped_models()]
     if not ckpts:
         raise TdaError("no shipped model is installed and no --checkpoint given")
+    paths = [resolve_checkpoint(c) for c in ckpts]  # a bad name fails before anything is written
     out = Path(args.out)
     clip_root = out / "clip"
     synthesize(clip_root, sequences=1, frames=args.frames, domain="night", size=(w, h), seed=args.seed,
                overwrite=True)
     seq = open_benchmark(clip_root)[0]
     results_dir = out / "results"
-    specs = [TrackerSpec("checkpoint", str(resolve_checkpoint(c))) for c in ckpts]
+    specs = [TrackerSpec("checkpoint", str(p)) for p in paths]
     names = [Path(c).stem if Path(c).stem != "model" else Path(c).parent.name for c in ckpts]
     specs += [TrackerSpec("peer", p.strip()) for p in args.peers.split(",") if p.strip()]
     names += [s.default_result_name() for s in specs[len(ckpts):]]

@@ -19,12 +19,17 @@ def register(sub) -> None:
     p.add_argument("--prompt", default=None,
                    help="'.'-separated phrases (default: the paper's "
                         "'pedestrian.vehicle.bicycle.motorbike.bus.truck.boat')")
-    p.add_argument("--detector", default="grounding-dino", choices=["grounding-dino", "owlv2", "yolox", "precomputed"],
+    p.add_argument("--detector", default="grounding-dino",
+                   choices=["grounding-dino", "owlv2", "yolox", "precomputed", "simulated"],
                    help="grounding-dino (the paper's), owlv2, yolox (offline ONNX, closed-set; the prompt is mapped "
-                        "onto its classes), precomputed (--detections DIR)")
+                        "onto its classes), precomputed (--detections DIR), simulated (--gt ROOT: the ground truth "
+                        "through a night-detector failure model, for synthetic data and experiments)")
     p.add_argument("--weights", help="grounding-dino/owlv2: a local model folder or a hub name (default: the hub "
                                      "model, needs a connection once); yolox: the .onnx file or its folder")
     p.add_argument("--detections", help="precomputed: DIR/<video>/<frame>.txt with x1,y1,x2,y2,score,class lines")
+    p.add_argument("--gt", help="simulated: a benchmark folder (e.g. tdatrack synth's night/) whose ground truth "
+                                "is turned into detections")
+    p.add_argument("--sim-seed", type=int, default=0, help="simulated: the failure model's seed (default 0)")
     p.add_argument("--class-names", help="yolox: one class name per line (default: coco.names beside the model, "
                                          "else COCO-80)")
     p.add_argument("--box-threshold", type=float, help="detection score threshold (paper: 0.01; yolox: 0.05)")
@@ -73,6 +78,8 @@ def run(args) -> int:
             raise TdaError(f"--{name.replace('_', '-')} must be between 0 and 1, got {v}")
     if args.detector == "precomputed" and not args.detections:
         raise TdaError("--detector precomputed needs --detections DIR")
+    if args.detector == "simulated" and not args.gt:
+        raise TdaError("--detector simulated needs --gt ROOT (a benchmark with ground truth)")
     if args.detector == "yolox" and not args.weights:
         raise TdaError("--detector yolox needs --weights MODEL.onnx")
     if args.prompt is not None and not args.prompt.strip():
@@ -83,7 +90,8 @@ def run(args) -> int:
                        class_names=args.class_names, device=args.device, box_threshold=args.box_threshold,
                        text_threshold=args.text_threshold, nms_iou=args.nms_iou, tiles=args.tiles,
                        association=args.association,
-                       min_length=args.min_length, crops=not args.no_crops, save_detections=args.save_detections)
+                       min_length=args.min_length, crops=not args.no_crops, save_detections=args.save_detections,
+                       gt=args.gt, sim_seed=args.sim_seed)
     res = mine(videos, args.out, opts, shard=shard, workers=args.workers, overwrite=args.overwrite,
                progress=not args.quiet)
     where = f"shard {shard[0]}/{shard[1]}: " if shard else ""

@@ -10,5 +10,8 @@ data:
 da:
   enabled: true
   align: both
+optim:
+  epochs: 8
+  iters_per_epoch: 75
 seed: 123456
 out: runs/tda-tiny

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import TdaError
 
-DETECTORS = ("grounding-dino", "owlv2", "yolox", "precomputed")
+DETECTORS = ("grounding-dino", "owlv2", "yolox", "precomputed", "simulated")
 HUB_DEFAULTS = {"grounding-dino": "IDEA-Research/grounding-dino-base",  # Swin-B, as in the paper
                 "owlv2": "google/owlv2-base-patch16-ensemble"}
 
@@ -484,11 +484,16 @@ class PrecomputedDetector(Detector):
 
 
 def build_detector(kind: str, phrases: list[str], weights=None, detections=None, device=None,
-                   box_threshold=None, text_threshold=None, nms_iou=None, class_names=None, tiles=1) -> Detector:
+                   box_threshold=None, text_threshold=None, nms_iou=None, class_names=None, tiles=1,
+                   gt=None, seed=0) -> Detector:
     if kind not in DETECTORS:
         raise TdaError(f"--detector must be one of {', '.join(DETECTORS)}, got {kind!r}")
     if kind == "precomputed":
         return PrecomputedDetector(phrases, detections=detections)
+    if kind == "simulated":
+        from .simulated import SimulatedDetector
+
+        return SimulatedDetector(phrases, gt=gt, seed=seed)
     if kind == "yolox":
         kw = {}
         if box_threshold is not None:

@@ -161,12 +161,14 @@ class MineOptions:
     crops: bool = True
     save_detections: bool = False
     contact_frames: int = 12
+    gt: str | None = None  # simulated: the benchmark whose ground truth is corrupted
+    sim_seed: int = 0  # simulated: the failure model's seed
 
     def fingerprint(self) -> dict:
         """What the outputs depend on (not the device: results are meant to be the same)."""
         d = asdict(self)
         d.pop("device")
-        for k in ("weights", "detections", "class_names"):
+        for k in ("weights", "detections", "class_names", "gt"):
             if d[k]:
                 d[k] = str(Path(d[k]).resolve())
         return d
@@ -187,7 +189,7 @@ def _detector(opts: MineOptions):
                                               detections=opts.detections, device=opts.device,
                                               box_threshold=opts.box_threshold, text_threshold=opts.text_threshold,
                                               nms_iou=opts.nms_iou, class_names=opts.class_names,
-                                              tiles=opts.tiles)
+                                              tiles=opts.tiles, gt=opts.gt, seed=opts.sim_seed)
     return _DETECTOR_CACHE[key]
 
 
@@ -302,7 +304,7 @@ def mine_video(video: VideoInput, opts: MineOptions, out: Path, detector=None, o
     from .trajectories import PostConfig, mot_lines, postprocess
 
     det = detector or _detector(opts)
-    if isinstance(det, PrecomputedDetector):
+    if hasattr(det, "check_video"):  # file-backed detectors: the video must be there
         det.check_video(video.name)
     phrases = det.phrases
     frames = _Frames(video)

@@ -68,6 +68,7 @@ class DAConfig:
     d_betas: tuple[float, float] = (0.9, 0.99)
     d_poly: float = 0.8
     target_loss_weight: float = 0.0  # supervised loss on the pseudo-labels (the paper: 0)
+    joint_bn: bool = True  # source and target in one forward pass (shared BatchNorm statistics)
     legacy_grl: bool = False  # the official GRL(-0.1) + flipped-label combination and sum/5
 
 

@@ -3,9 +3,11 @@ adversarial alignment of temporal contexts and/or similarity features).
 
 One iteration of TDA, in the fixed least-squares formulation (source label 0, target 1):
 
-1. target clip → maps M_t (and F_t); the tracker's adversarial loss
-   ``adv_weight * mean((D(M_t) - 0)^2)`` pulls the target towards the source label;
-2. source clip → the supervised tracking loss; both backpropagate into the tracker;
+1. source and target clips in one forward pass (``da.joint_bn``, so BatchNorm sees both
+   domains in training as its running statistics do at test; else two passes) → the
+   supervised tracking loss on the source, and on the target maps M_t (and F_t) the
+   tracker's adversarial loss ``adv_weight * mean((D(M_t) - 0)^2)``, which pulls the target
+   towards the source label; both backpropagate into the tracker;
 3. the discriminator learns ``mean((D(M_s) - 0)^2) + mean((D(M_t) - 1)^2)`` on detached maps;
 4. finite losses only: clip each network's gradient norm over its optimised
    parameters, step both optimisers.
@@ -22,7 +24,6 @@ processes, so N processes make the step one process makes with the global batch.
 from __future__ import annotations
 
 import csv
-import dataclasses
 import math
 import os
 import random
@@ -266,20 +267,13 @@ class Trainer:
         logs: dict[str, float] = {}
         sync = self.ddp.no_sync if (self.world > 1 and hasattr(self.ddp, "no_sync")) else nullcontext
         maps_t = None
-        d_params = list(self.discs.parameters())
+        if target is not None and self.da and cfg.da.joint_bn:
+            return self._joint_step(source, target, last_micro, sync)
         if target is not None and self.da:
             with sync():  # target pass: gradients accumulate locally, synced with the source pass
                 with self._autocast():
                     out_t = self.ddp(target["template"], target["search"])
-                for p in d_params:  # D is frozen in the tracker's adversarial step
-                    p.requires_grad_(False)
-                adv = 0.0
-                for s in self.streams:
-                    # the target should look like the source (label 0); legacy adds the -0.1 GRL
-                    scores = self._d_scores(s, out_t[s], legacy_reverse=cfg.da.legacy_grl)
-                    adv = adv + self._ls(scores, 0.0)
-                for p in d_params:
-                    p.requires_grad_(True)
+                adv = self._adv_loss(out_t)
                 g_loss = cfg.da.adv_weight * adv
                 if cfg.da.target_loss_weight > 0:
                     lt = tracking_loss(out_t, target, self.geo, cfg.loss)
@@ -297,19 +291,65 @@ class Trainer:
         for k, v in losses.items():
             logs[k] = float(v.detach())
         if maps_t is not None:
-            d_loss = 0.0
-            for s in self.streams:
-                ps = self._d_scores(s, out_s[s].detach())
-                pt = self._d_scores(s, maps_t[s])
-                d_loss = d_loss + cfg.da.adv_weight * (self._ls(ps, 0.0) + self._ls(pt, 1.0))
-                # accuracy per domain and per time step (score < 0.5: "source")
-                acc_s = (ps.detach() < 0.5).float().mean(0)
-                acc_t = (pt.detach() >= 0.5).float().mean(0)
-                for t in range(acc_s.shape[0]):
-                    logs[f"dacc_{s}_src_t{t}"] = float(acc_s[t])
-                    logs[f"dacc_{s}_tgt_t{t}"] = float(acc_t[t])
-            (d_loss / cfg.optim.accumulate).backward()
-            logs["d_loss"] = float(d_loss.detach())
+            self._d_step_loss(out_s, maps_t, logs)
+        return logs
+
+    def _adv_loss(self, out_t: dict) -> torch.Tensor:
+        """The tracker's adversarial loss on the target maps, with D frozen: the target
+        should look like the source (label 0); legacy adds the -0.1 GRL."""
+        d_params = list(self.discs.parameters())
+        for p in d_params:
+            p.requires_grad_(False)
+        adv = 0.0
+        for s in self.streams:
+            adv = adv + self._ls(self._d_scores(s, out_t[s], legacy_reverse=self.cfg.da.legacy_grl), 0.0)
+        for p in d_params:
+            p.requires_grad_(True)
+        return adv
+
+    def _d_step_loss(self, out_s: dict, maps_t: dict, logs: dict) -> None:
+        """The discriminator's loss on detached maps, its accuracy per domain and time step."""
+        cfg = self.cfg
+        d_loss = 0.0
+        for s in self.streams:
+            ps = self._d_scores(s, out_s[s].detach())
+            pt = self._d_scores(s, maps_t[s])
+            d_loss = d_loss + cfg.da.adv_weight * (self._ls(ps, 0.0) + self._ls(pt, 1.0))
+            acc_s = (ps.detach() < 0.5).float().mean(0)  # score < 0.5: "source"
+            acc_t = (pt.detach() >= 0.5).float().mean(0)
+            for t in range(acc_s.shape[0]):
+                logs[f"dacc_{s}_src_t{t}"] = float(acc_s[t])
+                logs[f"dacc_{s}_tgt_t{t}"] = float(acc_t[t])
+        (d_loss / cfg.optim.accumulate).backward()
+        logs["d_loss"] = float(d_loss.detach())
+
+    def _joint_step(self, source: dict, target: dict, last_micro: bool, sync) -> dict[str, float]:
+        """Source and target clips in one forward pass, so BatchNorm normalises with the
+        statistics of both domains in training as its running statistics do at test time
+        (two passes normalise each domain by its own batch, which hides the gap from the
+        discriminator in training and brings it back at test)."""
+        cfg = self.cfg
+        logs: dict[str, float] = {}
+        n = source["template"].shape[0]
+        ctx = nullcontext() if last_micro else sync()
+        with ctx:
+            with self._autocast():
+                out = self.ddp(torch.cat([source["template"], target["template"]]),
+                               torch.cat([source["search"], target["search"]]))
+            out_s = {k: v[:n] for k, v in out.items()}
+            out_t = {k: v[n:] for k, v in out.items()}
+            losses = tracking_loss(out_s, source, self.geo, cfg.loss)
+            adv = self._adv_loss(out_t)
+            g_loss = losses["total"] + cfg.da.adv_weight * adv
+            if cfg.da.target_loss_weight > 0:
+                lt = tracking_loss(out_t, target, self.geo, cfg.loss)
+                g_loss = g_loss + cfg.da.target_loss_weight * lt["total"]
+                logs["target_total"] = float(lt["total"])
+            (g_loss / cfg.optim.accumulate).backward()
+        logs["adv"] = float(adv.detach())
+        for k, v in losses.items():
+            logs[k] = float(v.detach())
+        self._d_step_loss(out_s, {s: out_t[s].detach() for s in self.streams}, logs)
         return logs
 
     def _allreduce_grads(self, params) -> None:

@@ -25,6 +25,7 @@ class LossConfig:
     w_discle: float = 1.0
     w_ce: float = 1.0
     w_bce: float = 1.0
+    legacy_saturation: bool = False  # the official loss: no gradient where |loc| >= 1
 
 
 def _global_sum(x: torch.Tensor) -> torch.Tensor:
@@ -38,12 +39,17 @@ def _global_sum(x: torch.Tensor) -> torch.Tensor:
     return x
 
 
-def decode_boxes(loc: torch.Tensor, geo: Geometry) -> torch.Tensor:
+def decode_boxes(loc: torch.Tensor, geo: Geometry, saturated_grad: bool = False) -> torch.Tensor:
     """(B, 4, S, S) tanh-space l, r, t, b → (B, S*S, 4) x1, y1, x2, y2 in crop pixels.
 
-    Values at or beyond ±1 become ±0.99 (no gradient there), as the official decoder.
+    Values at or beyond ±1 become ±0.99, as the official decoder. There they get no
+    gradient in the official loss, so a cell pushed past ±1 by one large step never comes
+    back (trained from scratch, most of the regression map dies within an epoch);
+    ``saturated_grad`` keeps the values and lets the gradient through as if unclamped.
     """
     v = torch.where(loc <= -1, torch.full_like(loc, -0.99), torch.where(loc >= 1, torch.full_like(loc, 0.99), loc))
+    if saturated_grad:
+        v = loc + (v - loc).detach()
     d = torch.atanh(v) * geo.scale
     n = geo.score_size
     px = geo.offset + geo.score_stride * torch.arange(n, device=loc.device, dtype=loc.dtype)
@@ -73,8 +79,8 @@ def bce_loss(cen: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 
 def iou_discle_losses(pred_loc: torch.Tensor, label_loc: torch.Tensor, weight: torch.Tensor,
-                      geo: Geometry) -> tuple[torch.Tensor, torch.Tensor]:
-    pb = decode_boxes(pred_loc.float(), geo)
+                      geo: Geometry, saturated_grad: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+    pb = decode_boxes(pred_loc.float(), geo, saturated_grad=saturated_grad)
     gb = decode_boxes(label_loc.float(), geo)
     w = weight.flatten(1)
     iw = (torch.min(pb[..., 2], gb[..., 2]) - torch.max(pb[..., 0], gb[..., 0])).clamp(min=0)
@@ -96,6 +102,7 @@ def iou_discle_losses(pred_loc: torch.Tensor, label_loc: torch.Tensor, weight: t
 def tracking_loss(out: dict, batch: dict, geo: Geometry, cfg: LossConfig) -> dict[str, torch.Tensor]:
     ce = cls_ce_loss(out["cls"], batch["label_cls"])
     bce = bce_loss(out["cen"], batch["label_cen"])
-    iou, dis = iou_discle_losses(out["loc"], batch["label_loc"], batch["weight_loc"], geo)
+    iou, dis = iou_discle_losses(out["loc"], batch["label_loc"], batch["weight_loc"], geo,
+                                 saturated_grad=not cfg.legacy_saturation)
     total = cfg.loc_weight * (cfg.w_iou * iou + cfg.w_discle * dis) + cfg.cls_weight * (cfg.w_ce * ce + cfg.w_bce * bce)
     return {"total": total, "ce": ce, "bce": bce, "iou": iou, "discle": dis}

@@ -1,0 +1,130 @@
+"""A simulated night detector: ground-truth boxes corrupted the way a detector fails at
+night, so mining (association, post-processing, crops) can be measured and used where no
+detector that recognises the objects is available, e.g. on ``tdatrack synth`` scenes.
+
+The failure model: missed frames in runs (a two-state Markov chain, ~25 % missed), centre
+and size jitter, scores spread low (~40 % under the 0.45 high threshold), small objects
+missed more often and scored lower, partial boxes, shifted duplicates (NMS residue), clutter
+boxes (Poisson, mostly low-scored) and one persistent false positive (a lamp).
+"""
+
+from __future__ import annotations
+
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import TdaError
+from .detectors import Detections, Detector
+
+
+def simulate_detections(gt: np.ndarray, size: tuple[int, int], rng: np.random.Generator,
+                        lamp: np.ndarray | None = None) -> list[Detections]:
+    """``gt``: (T, n, 4) xywh boxes of every object, NaN where hidden; ``size``: (W, H);
+    ``lamp``: (T, 2) image positions of a persistent false positive (None: anywhere, fixed
+    in the image). Returns one :class:`Detections` (class 0) per frame."""
+    gt = np.asarray(gt, float)
+    if gt.ndim == 2:
+        gt = gt[:, None]
+    T, n, _ = gt.shape
+    W, H = size
+    missed = np.zeros(n, bool)
+    sizes = gt[..., 2:].reshape(-1, 2)
+    sizes = sizes[np.isfinite(sizes).all(1) & (sizes > 0).all(1)]
+    med = np.median(sizes, 0) if len(sizes) else np.array([W, H], float) * 0.05
+    if lamp is None:
+        lamp = np.tile(rng.uniform([0.1 * W, 0.1 * H], [0.9 * W, 0.9 * H]), (T, 1))
+    out = []
+    for t in range(T):
+        boxes, scores = [], []
+        for j in range(n):
+            b = gt[t, j]
+            if not (np.isfinite(b).all() and b[2] > 0 and b[3] > 0):
+                missed[j] = False
+                continue
+            small = float(np.clip(1.0 - np.sqrt(b[2] * b[3]) / 30.0, 0, 0.5))  # tiny: harder
+            missed[j] = rng.random() < (0.6 if missed[j] else 0.12) + 0.3 * small
+            if missed[j]:
+                continue
+            w = b[2] * np.exp(rng.normal(0, 0.08))
+            h = b[3] * np.exp(rng.normal(0, 0.08))
+            cx = b[0] + b[2] / 2 + rng.normal(0, 0.06) * b[2]
+            cy = b[1] + b[3] / 2 + rng.normal(0, 0.06) * b[3]
+            if rng.random() < 0.05:  # a part of the object only
+                w, h = w * 0.6, h * 0.6
+            s = float(np.clip(rng.normal(0.55, 0.2) - 0.3 * small, 0.02, 0.99))
+            boxes.append([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2])
+            scores.append(s)
+            if rng.random() < 0.05:  # NMS residue: a shifted duplicate
+                d = np.array(boxes[-1]) + 0.25 * np.array([w, h, w, h]) * rng.normal(0, 1, 4)
+                boxes.append([min(d[0], d[2]), min(d[1], d[3]), max(d[0], d[2]), max(d[1], d[3])])
+                scores.append(s * 0.6)
+        for _ in range(rng.poisson(1.5)):  # clutter: lamps, reflections, noise
+            w, h = np.minimum(med * np.exp(rng.normal(0, 0.4, 2)), [W - 1, H - 1])
+            x, y = rng.uniform(0, W - w), rng.uniform(0, H - h)
+            boxes.append([x, y, x + w, y + h])
+            scores.append(float(rng.uniform(0.3, 0.75) if rng.random() < 0.1 else rng.uniform(0.02, 0.4)))
+        lx, ly = lamp[t]
+        if 0 < lx < W and 0 < ly < H and rng.random() < 0.5:  # a lamp that looks like the class
+            w, h = med * 0.9
+            boxes.append([lx - w / 2, ly - h / 2, lx + w / 2, ly + h / 2])
+            scores.append(float(rng.uniform(0.3, 0.6)))
+        b = np.array(boxes, float).reshape(-1, 4)
+        b[:, 0::2] = b[:, 0::2].clip(0, W)
+        b[:, 1::2] = b[:, 1::2].clip(0, H)
+        out.append(Detections(b, scores, np.zeros(len(scores))))
+    return out
+
+
+class SimulatedDetector(Detector):
+    """Detections simulated from a benchmark's ground truth (``--gt ROOT``): every frame of a
+    video gets the failure model above, seeded by ``seed`` and the video's name, so the
+    output does not depend on the order, sharding or workers of a mining run."""
+
+    name = "simulated"
+    needs_images = False
+
+    def __init__(self, phrases, gt=None, seed: int = 0, **_):
+        super().__init__(phrases)
+        if not gt:
+            raise TdaError("--detector simulated needs --gt ROOT (a benchmark with ground truth)")
+        from ..data.benchmarks import open_benchmark
+
+        self.root = Path(gt)
+        self.seed = int(seed)
+        self.sequences = {s.name: s for s in open_benchmark(self.root)}
+        self._video, self._frames = None, {}
+
+    def describe(self) -> dict:
+        return {"detector": self.name, "gt": str(self.root), "seed": self.seed}
+
+    def check_video(self, video: str) -> None:
+        if video not in self.sequences:
+            raise TdaError(f"no ground truth for video {video!r} under --gt {self.root}")
+
+    def _simulate(self, video: str) -> None:
+        import cv2
+
+        seq = self.sequences[video]
+        if not seq.frames:
+            raise TdaError(f"{self.root}: video {video!r} has no frames")
+        img = cv2.imread(str(seq.frames[0]), cv2.IMREAD_UNCHANGED)
+        if img is None:
+            raise TdaError(f"cannot read frame {seq.frames[0]}")
+        h, w = img.shape[:2]
+        rng = np.random.default_rng([self.seed, zlib.crc32(video.encode())])
+        dets = simulate_detections(seq.gt, (w, h), rng)
+        self._video = video
+        self._frames = {p.stem: d for p, d in zip(seq.frames, dets)}
+
+    def detect(self, image=None, video=None, frame=None) -> Detections:
+        if video is None or frame is None:
+            raise TdaError("simulated detections need the video and frame names")
+        self.check_video(video)
+        if video != self._video:
+            self._simulate(video)
+        d = self._frames.get(frame)
+        if d is None:
+            raise TdaError(f"video {video!r}: frame {frame!r} is not in the ground truth of {self.root}")
+        return Detections(d.boxes.copy(), d.scores.copy(), d.labels.copy(), tuple(self.phrases))
