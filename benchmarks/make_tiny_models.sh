@@ -2,7 +2,8 @@
 # Reproduces the shipped models tda-tiny and baseline-tiny, the ablation rows beside them
 # and their night scores (benchmarks/ablation.md):
 #   bash benchmarks/make_tiny_models.sh [WORKDIR]
-# Everything runs on the CPU (2 cores: about 75 minutes in all); same seeds, same weights.
+# Everything runs on the CPU (2 shared cores: Baseline 20 min, each DA row about 45 min);
+# same seeds, same weights.
 set -euo pipefail
 W="${1:-.}"
 HERE="$(cd "$(dirname "$0")" && pwd)"

@@ -129,6 +129,29 @@ def test_samples_share_one_geometric_draw_and_are_reproducible():
     assert not torch.equal(ds[4]["search"], a["search"])
 
 
+def test_lowlight_darkens_whole_clips_and_leaves_others_unchanged():
+    geo = Geometry.from_config(tiny_config())
+    plain = TrackingSamples([BlobSet()], geo, 16, num_prev=3, frame_range=5, seed=3)
+    off = TrackingSamples([BlobSet()], geo, 16, num_prev=3, frame_range=5, seed=3, lowlight=0.0)
+    dark = TrackingSamples([BlobSet()], geo, 16, num_prev=3, frame_range=5, seed=3, lowlight=1.0)
+    half = TrackingSamples([BlobSet()], geo, 64, num_prev=3, frame_range=5, seed=3, lowlight=0.5)
+    assert torch.equal(plain[5]["search"], off[5]["search"])
+    for i in range(8):
+        a, d = plain[i], dark[i]
+        # the same sample (geometry, labels), only darker: a night exposure of the same clip
+        assert torch.equal(a["label_cls"], d["label_cls"]) and torch.equal(a["bbox"], d["bbox"])
+        ratio = d["search"].mean() / a["search"].mean()
+        assert 0.03 < ratio < 0.4, ratio
+        assert d["search"].min() >= 0 and d["search"].max() <= 255
+        # one exposure for the clip: template and every search frame darkened alike
+        r = [float(d["search"][k].mean() / a["search"][k].mean()) for k in range(4)]
+        rz = float(d["template"].mean() / a["template"].mean())
+        assert max(r + [rz]) / min(r + [rz]) < 1.5
+    darkened = sum(float(half[i]["search"].mean()) < 0.5 * float(plain[i % 16]["search"].mean()) if i < 16 else 0
+                   for i in range(16))
+    assert 3 <= darkened <= 13
+
+
 # ------------------------------------------------------------------ discriminator
 
 def _sensitive(module):
@@ -265,6 +288,13 @@ def test_resume_gives_the_same_weights(tmp_path):
     from tdatrack.tracking.tracker import Tracker
 
     Tracker.from_checkpoint(tmp_path / "full" / "model.pt", device="cpu")
+    # an epoch checkpoint of training is a tracking checkpoint too: its tracker half
+    from tdatrack.models.checkpoint import load_checkpoint
+
+    sd_epoch, cfg_epoch, meta = load_checkpoint(tmp_path / "full" / "checkpoint_e3.pt")
+    sd_model, cfg_model, _ = load_checkpoint(tmp_path / "full" / "model.pt")
+    assert cfg_epoch == cfg_model and meta["epoch"] == 3
+    assert sd_epoch.keys() == sd_model.keys() and all(torch.equal(sd_epoch[k], sd_model[k]) for k in sd_model)
 
 
 def _free_port():

@@ -18,6 +18,7 @@ data:
   num_prev: 3
   frame_range: 30
   search: {shift: 40, scale: 0.18, blur: 0.2, color: 1.0}
+  lowlight: 0.5  # half the labelled clips darkened: a net trained from scratch in minutes has no robust features
   workers: 2
 optim:
   epochs: 12

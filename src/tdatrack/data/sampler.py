@@ -41,6 +41,19 @@ def _blur(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return cv2.filter2D(image, -1, kernel)
 
 
+def _lowlight_draw(rng: np.random.Generator) -> tuple[float, float, float]:
+    """One night exposure for a whole clip: gain, gamma and sensor-noise sigma (grey levels).
+    A day crop of mean ~110 lands near 10-40 grey levels, what night UAV footage shows."""
+    return float(rng.uniform(0.08, 0.35)), float(rng.uniform(1.0, 1.6)), float(rng.uniform(0.5, 3.0))
+
+
+def _lowlight(image: np.ndarray, draw, rng: np.random.Generator) -> np.ndarray:
+    gain, gamma, sigma = draw
+    x = 255.0 * gain * (np.clip(image, 0, 255) / 255.0) ** gamma
+    x = x + rng.normal(0.0, sigma, x.shape)
+    return np.clip(x, 0, 255).astype(np.float32)
+
+
 def _color(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     offset = (_RGB_VAR @ rng.standard_normal((3, 1)).astype(np.float32))[::-1].reshape(3)
     return image - offset
@@ -96,7 +109,8 @@ class TrackingSamples(torch.utils.data.Dataset):
 
     def __init__(self, sets: list[TrainSet], geo: Geometry, length: int, num_prev: int = 3, frame_range: int = 50,
                  template_aug: AugmentConfig | None = None, search_aug: AugmentConfig | None = None,
-                 seed: int = 0, domain: int = 0, legacy_positive: bool = False, num_use: list[int] | None = None):
+                 seed: int = 0, domain: int = 0, legacy_positive: bool = False, num_use: list[int] | None = None,
+                 lowlight: float = 0.0):
         if not sets:
             raise ValueError("no training set")
         self.sets = sets
@@ -107,6 +121,7 @@ class TrackingSamples(torch.utils.data.Dataset):
         self.search_aug = search_aug or AugmentConfig(shift=64, scale=0.18, blur=0.2, color=1.0)
         self.seed, self.domain, self.epoch = seed, domain, 0
         self.legacy_positive = legacy_positive
+        self.lowlight = float(lowlight)  # probability of darkening a whole clip as a night exposure
         # pick a video with probability proportional to its number of tracks, sets by their weight
         self.entries = [(si, vi) for si, s in enumerate(sets) for vi, v in enumerate(s.videos) for _ in v.tracks]
         weights = np.ones(len(self.entries))
@@ -157,6 +172,10 @@ class TrackingSamples(torch.utils.data.Dataset):
                 crop = _blur(crop, rng)
             searches.append(crop)
         labels = make_labels(box, geo, rng, self.legacy_positive)
+        if self.lowlight > 0 and rng.random() < self.lowlight:  # drawn last: p=0 leaves samples unchanged
+            draw = _lowlight_draw(rng)
+            z = _lowlight(z, draw, rng)
+            searches = [_lowlight(c, draw, rng) for c in searches]
         out = {
             "template": torch.from_numpy(np.ascontiguousarray(z.transpose(2, 0, 1))),
             "search": torch.from_numpy(np.ascontiguousarray(np.stack(searches).transpose(0, 3, 1, 2))),

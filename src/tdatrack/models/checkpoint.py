@@ -70,6 +70,12 @@ def load_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], TrackerC
     """(state_dict, config, meta) of a project checkpoint."""
     path = Path(path)
     raw = _read_raw(path)
+    if isinstance(raw, dict) and raw.get("format") == "tdatrack-train":
+        # a training checkpoint (checkpoint_eK.pt, last.pt): its tracker half
+        cfg = raw.get("config", {})
+        config = from_dict(TrackerConfig, {k: cfg[k] for k in ("model", "track") if k in cfg}, f"{path} config")
+        state = {k.replace("module.", "", 1): v for k, v in raw.get("model", {}).items()}
+        return state, config, {"epoch": raw.get("epoch"), "trained_with": "tdatrack train"}
     if not isinstance(raw, dict) or raw.get("format") != FORMAT:
         raise TdaError(f"{path} is not a tdatrack checkpoint; convert an official TDA-Track/TCTrack "
                        f"checkpoint first: tdatrack convert {path} OUT.pt")

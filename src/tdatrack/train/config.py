@@ -33,6 +33,7 @@ class DataConfig:
     search: AugmentConfig = field(default_factory=lambda: AugmentConfig(shift=64, scale=0.18, blur=0.2, color=1.0))
     workers: int = 2
     legacy_positive: bool = False  # the official exact-centre positive rule
+    lowlight: float = 0.0  # source clips darkened as one night exposure (gain, gamma, noise), probability
 
 
 @dataclass

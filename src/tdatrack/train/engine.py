@@ -155,7 +155,8 @@ class Trainer:
         length = cfg.optim.iters_per_epoch * cfg.optim.batch_size
         ds = TrackingSamples(self.sets[domain], self.geo, length, cfg.data.num_prev, cfg.data.frame_range,
                              cfg.data.template, cfg.data.search, seed=cfg.seed, domain=0 if domain == "source" else 1,
-                             legacy_positive=cfg.data.legacy_positive, num_use=num_use)
+                             legacy_positive=cfg.data.legacy_positive, num_use=num_use,
+                             lowlight=cfg.data.lowlight if domain == "source" else 0.0)
         ds.set_epoch(epoch)
         # this process's share of each global batch, in order
         idx = [i for i in range(length) if (i // self.micro) % self.world == self.rank]
