@@ -50,6 +50,18 @@ def main():
     work = Path(args.work)
     scores: dict[str, dict[str, list[float]]] = {}
     times: dict[str, list[float]] = {}
+    def score(name: str, who: list[str], stem: str, into: dict[str, list[float]]) -> None:
+        """`tdatrack test` (resumable) + `eval` of one tracker on the night and day scenes."""
+        for domain in ("night", "day"):
+            res = work / "results" / domain
+            sh("test", *who, "--name", name, "--root", f"{args.test}/{domain}", "--out", str(res))
+            js = work / f"{stem}-{domain}.json"
+            sh("eval", "--root", f"{args.test}/{domain}", "--results", str(res), "--trackers", name,
+               "--json", str(js))
+            r = json.loads(js.read_text())["trackers"][name]
+            for m in ("success", "precision", "norm_precision"):
+                into.setdefault(f"{domain}_{m}", []).append(r[m])
+
     rows = [r for r in ROWS if r in args.rows]
     if "Baseline" not in rows:
         rows.insert(0, "Baseline")  # the reference of the relative column
@@ -65,28 +77,11 @@ def main():
                    *(["--resume"] if (out / "last.pt").is_file() else []))
                 (out / "done").write_text(f"{time.time() - t0:.0f}\n")
             times.setdefault(row, []).append(float((out / "done").read_text()))
-            for domain in ("night", "day"):
-                res = work / "results" / domain
-                sh("test", "--checkpoint", str(out / "model.pt"), "--name", tag, "--root",
-                   f"{args.test}/{domain}", "--out", str(res))
-                js = work / f"{tag}-{domain}.json"
-                sh("eval", "--root", f"{args.test}/{domain}", "--results", str(res), "--trackers", tag,
-                   "--json", str(js))
-                r = json.loads(js.read_text())["trackers"][tag]
-                for m in ("success", "precision", "norm_precision"):
-                    scores.setdefault(row, {}).setdefault(f"{domain}_{m}", []).append(r[m])
+            score(tag, ["--checkpoint", str(out / "model.pt")], tag, scores.setdefault(row, {}))
 
-    peers = {}
+    peers: dict[str, dict[str, list[float]]] = {}
     for p in args.peers:
-        for domain in ("night", "day"):
-            res = work / "results" / domain
-            sh("test", "--tracker", p, "--name", p.upper(), "--root", f"{args.test}/{domain}", "--out", str(res))
-            js = work / f"{p}-{domain}.json"
-            sh("eval", "--root", f"{args.test}/{domain}", "--results", str(res), "--trackers", p.upper(),
-               "--json", str(js))
-            r = json.loads(js.read_text())["trackers"][p.upper()]
-            for m in ("success", "precision", "norm_precision"):
-                peers.setdefault(p, {})[f"{domain}_{m}"] = [r[m]]
+        score(p.upper(), ["--tracker", p], p, peers.setdefault(p, {}))
 
     def fmt(v):
         return f"{statistics.mean(v):.3f}" + (f" ± {statistics.pstdev(v):.3f}" if len(v) > 1 else "")

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from tdatrack.cli import main
+from tdatrack.mining.detectors import box_iou
 from tdatrack.models.zoo import resolve_checkpoint, shipped_models
 from tdatrack.tracking.tracker import Tracker
 
@@ -19,9 +20,8 @@ def _still_scene():
 
 
 def _iou(a, b):
-    iw = max(0.0, min(a[0] + a[2], b[0] + b[2]) - max(a[0], b[0]))
-    ih = max(0.0, min(a[1] + a[3], b[1] + b[3]) - max(a[1], b[1]))
-    return iw * ih / (a[2] * a[3] + b[2] * b[3] - iw * ih)
+    return float(box_iou(np.array([[a[0], a[1], a[0] + a[2], a[1] + a[3]]]),
+                         np.array([[b[0], b[1], b[0] + b[2], b[1] + b[3]]]))[0, 0])
 
 
 def test_shipped_models_load_by_name():

@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 from ..errors import TdaError
-from .common import parse_box
+from .common import parse_box, parse_size
 
 
 def register(sub) -> None:
@@ -43,10 +43,7 @@ def register(sub) -> None:
 
 
 def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise TdaError(f"--size must be WIDTHxHEIGHT, got {text!r}") from None
+    w, h = parse_size(text)
     if not (64 <= w <= 8192 and 64 <= h <= 8192):
         raise TdaError(f"--size {w}x{h}: sides must be 64 to 8192")
     return w, h

@@ -2,7 +2,17 @@
 
 from __future__ import annotations
 
+import re
+
 from ..errors import TdaError
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``--size WIDTHxHEIGHT`` → (width, height); range checks stay with each verb."""
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text or "")
+    if not m:
+        raise TdaError(f"--size: expected WIDTHxHEIGHT such as 640x360, got {text!r}")
+    return int(m.group(1)), int(m.group(2))
 
 
 def parse_box(text: str, what: str = "--init") -> tuple[float, float, float, float]:

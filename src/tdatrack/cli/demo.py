@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import TdaError
+from .common import parse_size
 
 
 def register(sub) -> None:
@@ -33,10 +34,7 @@ def run(args) -> int:
     from ..models.zoo import resolve_checkpoint, shipped_models
     from ..tracking.draw import COLORS, VideoSink, draw_box, draw_text
 
-    try:
-        w, h = (int(v) for v in args.size.lower().split("x"))
-    except ValueError:
-        raise TdaError(f"--size must be WxH, got {args.size!r}") from None
+    w, h = parse_size(args.size)
     if args.frames < 10:
         raise TdaError("--frames must be at least 10")
     ckpts = args.checkpoint or [n for n in ("tda-tiny", "baseline-tiny") if n in shipped_models()]

@@ -2,18 +2,13 @@
 
 from __future__ import annotations
 
-import re
 import sys
 import time
 
 from ..errors import TdaError
+from .common import parse_size
 
 
-def parse_size(text: str) -> tuple[int, int]:
-    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text or "")
-    if not m:
-        raise TdaError(f"--size: expected WIDTHxHEIGHT such as 640x360, got {text!r}")
-    return int(m.group(1)), int(m.group(2))
 
 
 def register(sub) -> None:

@@ -103,16 +103,17 @@ class SimulatedDetector(Detector):
         if video not in self.sequences:
             raise TdaError(f"no ground truth for video {video!r} under --gt {self.root}")
 
-    def _simulate(self, video: str) -> None:
-        import cv2
-
+    def _simulate(self, video: str, image=None) -> None:
         seq = self.sequences[video]
         if not seq.frames:
             raise TdaError(f"{self.root}: video {video!r} has no frames")
-        img = cv2.imread(str(seq.frames[0]), cv2.IMREAD_UNCHANGED)
-        if img is None:
-            raise TdaError(f"cannot read frame {seq.frames[0]}")
-        h, w = img.shape[:2]
+        if image is None:  # the image size bounds the boxes; mining passes the frame it read
+            import cv2
+
+            image = cv2.imread(str(seq.frames[0]), cv2.IMREAD_UNCHANGED)
+            if image is None:
+                raise TdaError(f"cannot read frame {seq.frames[0]}")
+        h, w = image.shape[:2]
         rng = np.random.default_rng([self.seed, zlib.crc32(video.encode())])
         dets = simulate_detections(seq.gt, (w, h), rng)
         self._video = video
@@ -121,9 +122,9 @@ class SimulatedDetector(Detector):
     def detect(self, image=None, video=None, frame=None) -> Detections:
         if video is None or frame is None:
             raise TdaError("simulated detections need the video and frame names")
-        self.check_video(video)
         if video != self._video:
-            self._simulate(video)
+            self.check_video(video)
+            self._simulate(video, image)
         d = self._frames.get(frame)
         if d is None:
             raise TdaError(f"video {video!r}: frame {frame!r} is not in the ground truth of {self.root}")
