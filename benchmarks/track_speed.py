@@ -1,12 +1,14 @@
 """Tracking speed of the paper network on this machine, per stage, against the
 official code when a checkout of it is given.
 
-    python benchmarks/track_speed.py [--checkpoint CKPT] [--threads 2] [--frames 120]
+    python benchmarks/track_speed.py [--checkpoint CKPT] [--threads 2] [--frames 120] [--rounds 3]
                                      [--official /path/to/TDA-Track/TDA-Track]
 
-Prints FPS at 640x360 and 1280x720 and the median time per stage (crop, backbone,
-correlation, transformer, heads, post-processing). Without a checkpoint the paper
-network gets input-sensitive random weights (speed does not depend on the values).
+Prints FPS at 640x360 and 1280x720 of the fast engine (Winograd convs), of the
+same engine with dense convs, of the unfused network, and the median time per
+stage (crop, backbone, correlation, transformer, heads, post-processing).
+Without a checkpoint the paper network gets input-sensitive random weights
+(speed does not depend on the values).
 With --official, the official tracker (its `pysot` package imported from that
 folder, CPU device) runs on the same frames with the same weights in the same
 process, and the ratio is printed.
@@ -116,6 +118,7 @@ def main():
     ap.add_argument("--checkpoint", default=None)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--frames", type=int, default=120)
+    ap.add_argument("--rounds", type=int, default=3, help="alternating timing rounds (median reported)")
     ap.add_argument("--official", type=Path, default=None, help="folder holding the official pysot/ package")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -132,21 +135,31 @@ def main():
     else:
         net, tcfg = fanin_init_(TCTrackNet(ModelConfig(legacy_layout=True))).eval(), TrackConfig(score_mode="legacy")
     print(f"torch {torch.__version__}, {args.threads} threads, CPU capability {torch.backends.cpu.get_cpu_capability()}")
+    from tdatrack.tracking.engine import FastStep
+
     for size in ((640, 360), (1280, 720)):
         frames, boxes = synthetic_frames(args.frames, size, night=False)
-        fast = Tracker(net, tcfg, device="cpu", fast=True)
-        with torch.inference_mode():
-            t_fast = time_ours(fast, frames, boxes[0])
-            t_plain = time_ours(Tracker(net, tcfg, device="cpu", fast=False), frames, boxes[0])
-        line = (f"{size[0]}x{size[1]}: tdatrack {1000 * t_fast:.1f} ms/frame = {1 / t_fast:.1f} FPS "
-                f"(unfused {1000 * t_plain:.1f} ms = {1 / t_plain:.1f} FPS)")
+        runs = {
+            "tdatrack": Tracker(net, tcfg, device="cpu", fast=True),
+            "dense convs": Tracker(net, tcfg, engine=FastStep(net, winograd=False)),
+            "unfused": Tracker(net, tcfg, device="cpu", fast=False),
+        }
         if args.official:
-            off = official_tracker(args.official, net.state_dict())
-            with torch.inference_mode():
-                t_off = time_ours(off, frames, boxes[0])
-            line += f"; official {1000 * t_off:.1f} ms = {1 / t_off:.1f} FPS; speed-up x{t_off / t_fast:.2f}"
+            runs["official"] = official_tracker(args.official, net.state_dict())
+        # rounds alternate the trackers so that a change of machine load hits all of them
+        times: dict[str, list[float]] = {k: [] for k in runs}
+        with torch.inference_mode():
+            for _ in range(args.rounds):
+                for name, trk in runs.items():
+                    times[name].append(time_ours(trk, frames, boxes[0]))
+        med = {k: statistics.median(v) for k, v in times.items()}
+        line = f"{size[0]}x{size[1]}: " + "; ".join(
+            f"{k} {1000 * t:.1f} ms = {1 / t:.1f} FPS" for k, t in med.items())
+        if args.official:
+            line += f"; speed-up x{med['official'] / med['tdatrack']:.2f} (per round: " + ", ".join(
+                f"x{o / f:.2f}" for o, f in zip(times["official"], times["tdatrack"])) + ")"
         print(line)
-        st = stages(fast, frames, boxes[0])
+        st = stages(runs["tdatrack"], frames, boxes[0])
         print("   stages (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in st.items()))
 
 

@@ -109,7 +109,7 @@ def export_net(model: TCTrackNet, xcorr: str = "matmul") -> TCTrackNet:
 
     if xcorr not in XCORR_MODES:
         raise TdaError(f"--xcorr must be one of {', '.join(XCORR_MODES)}, got {xcorr!r}")
-    net = fuse_for_inference(model.cpu().float(), channels_last=False)
+    net = fuse_for_inference(model.cpu().float(), channels_last=False, winograd=False)
     net.xcorr = xcorr
     return net
 

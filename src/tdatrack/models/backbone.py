@@ -38,6 +38,8 @@ class TemporalAdaptiveConv(nn.Module):
         # official op order (per-frame kernels, grouped conv): bit-identical to the
         # official code, slower; see ``set_exact_numerics``
         self.per_frame_kernel = False
+        # an inference kernel for the dense conv (the fast engine's Winograd conv), or None
+        self.fast_conv: nn.Module | None = None
         nn.init.kaiming_uniform_(self.weight, a=5 ** 0.5)
         fan_in = in_channels * kernel_size * kernel_size
         nn.init.uniform_(self.bias, -(fan_in ** -0.5), fan_in ** -0.5)
@@ -73,7 +75,7 @@ class TemporalAdaptiveConv(nn.Module):
                            bias.reshape(-1), groups=b * l)
             return out.reshape(b * l, -1, *out.shape[-2:]), new_window
         xs = (x * (1.0 + alpha)[..., None, None]).reshape(b * l, c, h, w)
-        out = F.conv2d(xs, self.weight)
+        out = F.conv2d(xs, self.weight) if self.fast_conv is None else self.fast_conv(xs)
         return out + bias[:, :, None, None], new_window
 
 

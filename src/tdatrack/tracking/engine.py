@@ -2,8 +2,10 @@
 
 ``fuse_for_inference`` returns an eval-mode copy of a :class:`TCTrackNet` whose
 Conv→BatchNorm pairs are folded into single convs and whose conv weights use the
-channels-last layout, which oneDNN runs markedly faster on CPUs. The step itself
-is ``TCTrackNet.step``: no second copy of the maths, outputs equal to float
+channels-last layout, which oneDNN runs markedly faster on CPUs. In float32 on the
+CPU the large 3x3 and 5x5 convolutions then run as Winograd F(4x4, r x r)
+(:mod:`.winograd`): less than half the multiplications, the same maths. The step
+itself is ``TCTrackNet.step``: no second copy of the maths, outputs equal to float
 rounding (tests check 1e-4).
 
 With ``dtype=torch.bfloat16`` the convolutions (backbone, correlation adapters,
@@ -22,7 +24,9 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from ..models.backbone import TemporalAdaptiveConv
 from ..models.network import TCTrackNet, TrackState
+from .winograd import WinogradConv2d, conv_tile, winograd_tile
 
 
 def _fold(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> nn.Conv2d:
@@ -86,11 +90,36 @@ def lower_precision(net: TCTrackNet, dtype: torch.dtype) -> TCTrackNet:
     return net
 
 
+def use_winograd(net: nn.Module) -> int:
+    """Swap every conv that :mod:`.winograd` accepts for its Winograd form (in place,
+    after folding); returns how many were swapped. Pass the backbone: on the small
+    output grid of the heads (a few tiles) the batched GEMM is too short to pay."""
+    count = 0
+    for module in list(net.modules()):
+        if isinstance(module, TemporalAdaptiveConv):
+            tile = winograd_tile(module.weight.shape[-1], module.in_channels, module.out_channels)
+            if tile is not None:
+                module.fast_conv = WinogradConv2d(module.weight, None, 0, tile)
+                count += 1
+        for name, child in module.named_children():
+            if isinstance(child, nn.Conv2d) and (tile := conv_tile(child)) is not None:
+                setattr(module, name, WinogradConv2d.from_conv(child, tile))
+                count += 1
+    return count
+
+
 def fuse_for_inference(model: TCTrackNet, channels_last: bool = True,
-                       dtype: torch.dtype = torch.float32) -> TCTrackNet:
+                       dtype: torch.dtype = torch.float32, winograd: bool | None = None) -> TCTrackNet:
+    """``winograd``: None = on for float32 on the CPU (where it is faster than oneDNN's
+    dense convs); the ONNX export passes False (runtimes bring their own kernels)."""
     fused = copy.deepcopy(model).eval()
+    device = next(model.parameters()).device
+    if winograd is None:
+        winograd = device.type == "cpu" and dtype == torch.float32
     with torch.no_grad():
         _fold_sequentials(fused)
+        if winograd:
+            use_winograd(fused.backbone)
         if channels_last:
             for m in fused.modules():
                 if isinstance(m, nn.Conv2d) and m.weight.dim() == 4:
@@ -108,12 +137,13 @@ def fuse_for_inference(model: TCTrackNet, channels_last: bool = True,
 class FastStep:
     """init/step of a fused copy of the network, inputs in channels-last."""
 
-    def __init__(self, model: TCTrackNet, channels_last: bool | None = None, dtype: torch.dtype = torch.float32):
+    def __init__(self, model: TCTrackNet, channels_last: bool | None = None, dtype: torch.dtype = torch.float32,
+                 winograd: bool | None = None):
         if channels_last is None:
             channels_last = next(model.parameters()).device.type == "cpu"
         self.channels_last = channels_last
         self.dtype = dtype
-        self.net = fuse_for_inference(model, channels_last, dtype)
+        self.net = fuse_for_inference(model, channels_last, dtype, winograd)
 
     def _fmt(self, x: torch.Tensor) -> torch.Tensor:
         return x.contiguous(memory_format=torch.channels_last) if self.channels_last else x

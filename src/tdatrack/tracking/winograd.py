@@ -1,0 +1,115 @@
+"""Winograd minimal-filtering convolution for the float32 tracking step on CPUs.
+
+A stride-1 r x r convolution computed as F(m x m, r x r) (Lavin & Gray, 2016): each
+(m+r-1)^2 input tile is transformed once, multiplied channel-wise with the
+transformed kernel (one batched GEMM over the n^2 = (m+r-1)^2 tile positions) and
+transformed back to an m x m output tile. F(4x4, 3x3) needs 36 multiplications for
+16 outputs instead of 144, F(4x4, 5x5) 64 instead of 400: the backbone of the paper
+network drops from 5.7 to about 2.6 GMAC per frame, which is what lets float32 run
+faster than dense convolutions can at the measured GEMM peak of the machine.
+
+Exact arithmetic gives the same result as the convolution; in float32 the
+transforms add rounding of about 1e-5 relative (tests bound it). The transforms
+come from Toom-Cook interpolation at the points 0, ±1, ±2, ±1/2 and infinity:
+with V the (n x n) Vandermonde matrix of the points, ``B^T = V^-T``, ``G`` and
+``A^T`` the Vandermonde rows of the kernel and of the output (transposition of the
+linear-convolution algorithm). The 2-D transforms are Kronecker products, so each
+is one matrix product over channels-last tiles.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+POINTS = (0.0, 1.0, -1.0, 2.0, -2.0, 0.5, -0.5)
+
+
+def winograd_matrices(m: int, r: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(A^T (m, n), G (n, r), B^T (n, n))`` of F(m, r), n = m + r - 1, in float64."""
+    n = m + r - 1
+    if n - 1 > len(POINTS):
+        raise ValueError(f"F({m}, {r}) needs {n - 1} interpolation points, have {len(POINTS)}")
+    pts = np.array(POINTS[: n - 1])
+    vander = np.zeros((n, n))
+    vander[:-1] = pts[:, None] ** np.arange(n)
+    vander[-1, -1] = 1.0  # the point at infinity: the leading coefficient
+    a_t = vander[:, :m].copy()
+    a_t[-1] = 0.0
+    a_t[-1, -1] = 1.0
+    g = vander[:, :r].copy()
+    g[-1] = 0.0
+    g[-1, -1] = 1.0
+    return a_t.T.copy(), g, np.linalg.inv(vander).T.copy()
+
+
+class WinogradConv2d(nn.Module):
+    """``F.conv2d(x, weight, bias, padding=padding)`` (stride 1) by F(tile, r).
+
+    Takes and returns NCHW tensors; the output has channels-last strides (what the
+    rest of the fast engine uses; a cropped view where the tiles overhang).
+    """
+
+    def __init__(self, weight: torch.Tensor, bias: torch.Tensor | None = None, padding: int = 0, tile: int = 4):
+        super().__init__()
+        k, c, r, r2 = weight.shape
+        if r != r2:
+            raise ValueError(f"square kernels only, got {r}x{r2}")
+        self.m, self.r, self.n, self.padding = tile, r, tile + r - 1, padding
+        self.in_channels, self.out_channels = c, k
+        a_t, g, b_t = winograd_matrices(tile, r)
+        w = weight.detach().double().cpu().numpy()
+        u = np.einsum("ik,ockl,jl->ijco", g, w, g).reshape(self.n * self.n, c, k)
+        dev = weight.device
+        self.register_buffer("u", torch.from_numpy(u).float().to(dev))  # (n², Cin, Cout)
+        self.register_buffer("kb", torch.from_numpy(np.kron(b_t, b_t)).float().to(dev))  # (n², n²)
+        self.register_buffer("ka", torch.from_numpy(np.kron(a_t, a_t)).float().to(dev))  # (m², n²)
+        b = bias.detach().float() if bias is not None else torch.zeros(k, device=dev)
+        self.register_buffer("bias", b.clone())
+
+    @classmethod
+    def from_conv(cls, conv: nn.Conv2d, tile: int = 4) -> "WinogradConv2d":
+        return cls(conv.weight, conv.bias, conv.padding[0], tile)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        n_, c, h, w = x.shape
+        m, r, n, p = self.m, self.r, self.n, self.padding
+        ho, wo = h + 2 * p - r + 1, w + 2 * p - r + 1
+        th, tw = -(-ho // m), -(-wo // m)
+        hp, wp = th * m + r - 1, tw * m + r - 1
+        # channels-last, padded so that the tiles cover the output exactly
+        xh = F.pad(x.permute(0, 2, 3, 1), (0, 0, p, wp - w - p, p, hp - h - p)).contiguous()
+        tiles = xh.as_strided((n, n, n_, th, tw, c), (wp * c, c, hp * wp * c, m * wp * c, m * c, 1))
+        tiles_n = n_ * th * tw
+        v = (self.kb @ tiles.reshape(n * n, tiles_n * c)).view(n * n, tiles_n, c)
+        prod = torch.bmm(v, self.u)  # (n², tiles, Cout)
+        k = self.out_channels
+        y = (self.ka @ prod.view(n * n, tiles_n * k)).view(m, m, n_, th, tw, k)
+        # the bias add is the pass that gathers the tiles into image order
+        out = y.new_empty(n_, th, m, tw, m, k)
+        y = torch.add(y.permute(2, 3, 0, 4, 1, 5), self.bias, out=out).view(n_, th * m, tw * m, k)
+        if th * m != ho or tw * m != wo:
+            y = y[:, :ho, :wo]
+        return y.permute(0, 3, 1, 2)
+
+
+def winograd_tile(kernel: int, in_channels: int, out_channels: int) -> int | None:
+    """The output tile the fast engine uses for a stride-1 ``kernel`` x ``kernel`` conv,
+    or None to keep the dense conv: Winograd pays where the GEMM is large (3x3 and 5x5
+    kernels, enough channels on both sides; the 1- to 4-channel output convs of the
+    heads stay dense)."""
+    if kernel not in (3, 5) or in_channels < 16 or out_channels < 16:
+        return None
+    return 4
+
+
+def conv_tile(conv: nn.Conv2d) -> int | None:
+    """:func:`winograd_tile` for an ``nn.Conv2d``; None unless it is a plain square
+    stride-1 conv with symmetric zero padding."""
+    k, p = conv.kernel_size, conv.padding
+    if (k[0] != k[1] or conv.stride != (1, 1) or conv.dilation != (1, 1) or conv.groups != 1
+            or conv.padding_mode != "zeros" or isinstance(p, str) or p[0] != p[1]):
+        return None
+    return winograd_tile(k[0], conv.in_channels, conv.out_channels)

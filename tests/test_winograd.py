@@ -1,0 +1,82 @@
+"""Winograd convolution of the fast CPU engine against dense convolution."""
+
+import numpy as np
+import pytest
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from tdatrack.config import ModelConfig
+from tdatrack.models.network import TCTrackNet
+from tdatrack.tracking.engine import FastStep
+from tdatrack.tracking.winograd import WinogradConv2d, conv_tile, winograd_matrices, winograd_tile
+
+
+@pytest.mark.parametrize("m,r", [(2, 3), (4, 3), (6, 3), (2, 5), (4, 5)])
+def test_matrices_compute_the_1d_correlation_exactly(m, r):
+    a_t, g, b_t = winograd_matrices(m, r)
+    assert a_t.shape == (m, m + r - 1) and g.shape == (m + r - 1, r) and b_t.shape == (m + r - 1, m + r - 1)
+    rng = np.random.default_rng(0)
+    d, w = rng.standard_normal(m + r - 1), rng.standard_normal(r)
+    ref = np.array([np.dot(w, d[i:i + r]) for i in range(m)])
+    np.testing.assert_allclose(a_t @ ((g @ w) * (b_t @ d)), ref, atol=1e-12)
+
+
+def test_f2x3_matrices_are_the_textbook_ones():
+    # Lavin & Gray's F(2x2, 3x3) with the 1/2 of G moved into B^T and the point at
+    # infinity with the opposite sign: the same algorithm, 4 products for 2 outputs
+    a_t, g, b_t = winograd_matrices(2, 3)
+    np.testing.assert_allclose(b_t, [[1, 0, -1, 0], [0, .5, .5, 0], [0, -.5, .5, 0], [0, -1, 0, 1]], atol=1e-12)
+    np.testing.assert_allclose(a_t, [[1, 1, 1, 0], [0, 1, -1, 1]], atol=1e-12)
+    np.testing.assert_allclose(g, [[1, 0, 0], [1, 1, 1], [1, -1, 1], [0, 0, 1]], atol=1e-12)
+
+
+@pytest.mark.parametrize("k,pad,tile,size,batch", [(3, 0, 4, 30, 1), (3, 1, 4, 11, 2), (5, 0, 4, 33, 1),
+                                                  (3, 0, 2, 17, 3), (5, 2, 3, 20, 1)])
+def test_conv_equals_dense_conv(k, pad, tile, size, batch):
+    g = torch.Generator().manual_seed(k * 100 + size)
+    cin, cout = 24, 40
+    x = torch.randn(batch, cin, size, size + 3, generator=g).relu()
+    w = torch.randn(cout, cin, k, k, generator=g) / (cin * k * k) ** 0.5
+    b = torch.randn(cout, generator=g)
+    ref = F.conv2d(x.double(), w.double(), b.double(), padding=pad)
+    out = WinogradConv2d(w, b, pad, tile)(x.contiguous(memory_format=torch.channels_last))
+    assert out.shape == ref.shape
+    assert out.stride(1) == 1  # channels-last strides
+    err = (out.double() - ref).abs().max() / ref.abs().max()
+    assert err < 2e-5, float(err)
+    # NCHW input gives the same numbers
+    assert torch.allclose(WinogradConv2d(w, b, pad, tile)(x), out, atol=1e-6)
+    # no bias is a zero bias
+    nob = WinogradConv2d(w, None, pad, tile)(x)
+    assert torch.allclose(nob + b.reshape(1, -1, 1, 1), out, atol=1e-5)
+
+
+def test_which_convs_get_winograd():
+    assert winograd_tile(3, 256, 384) == 4 and winograd_tile(5, 96, 256) == 4
+    assert winograd_tile(11, 3, 96) is None and winograd_tile(3, 192, 2) is None and winograd_tile(1, 64, 64) is None
+    assert conv_tile(nn.Conv2d(64, 64, 3, padding=1)) == 4
+    assert conv_tile(nn.Conv2d(64, 64, 3, stride=2, padding=1)) is None
+    assert conv_tile(nn.Conv2d(64, 64, 3, groups=2)) is None
+    assert conv_tile(nn.Conv2d(64, 64, 3, dilation=2)) is None
+    assert conv_tile(nn.Conv2d(64, 64, (3, 1))) is None
+
+
+def _count(net):
+    return sum(isinstance(m, WinogradConv2d) for m in net.modules())
+
+
+def test_engine_uses_winograd_in_the_backbone_only_for_fp32_on_cpu():
+    net = TCTrackNet(ModelConfig()).eval()
+    fast = FastStep(net)
+    bb = fast.net.backbone
+    # block2 (5x5), block3 (3x3) and the two temporal-adaptive convs; block1 (11x11, stride 2) stays dense
+    assert isinstance(bb.block2[0], WinogradConv2d) and isinstance(bb.block3[0], WinogradConv2d)
+    assert isinstance(bb.temporalconv1.fast_conv, WinogradConv2d)
+    assert isinstance(bb.temporalconv2.fast_conv, WinogradConv2d)
+    assert isinstance(bb.block1[0], nn.Conv2d)
+    assert _count(fast.net.grader) == 0
+    assert _count(FastStep(net, winograd=False).net) == 0
+    assert _count(FastStep(net, dtype=torch.bfloat16).net) == 0
+    # the model itself is untouched
+    assert _count(net) == 0 and net.backbone.temporalconv1.fast_conv is None
