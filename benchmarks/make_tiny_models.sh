@@ -17,8 +17,10 @@ tdatrack synth data/synth-test --sequences 8 --frames 150 --domain both --size 6
 # night-detector failure model (misses, jitter, low scores, clutter, a persistent lamp);
 # association, post-processing and crops are the real `tdatrack mine` pipeline.
 # With a detector that works on your data: --detector grounding-dino --weights DIR.
+# --max-gap 20 --extrapolate 0: the post-processing the shipped models were mined with (the
+# defaults since then interpolate longer gaps and extrapolate trajectory ends)
 tdatrack mine --videos data/synth-train/night/data_seq --prompt "object" --detector simulated \
-    --gt data/synth-train/night --out data/mined
+    --gt data/synth-train/night --out data/mined --max-gap 20 --extrapolate 0
 # the four rows of Table III, same budget each (the tda-tiny recipe); Baseline and TDA are
 # baseline-tiny and tda-tiny
 python "$HERE/ablation.py" --train-day data/synth-train/day --mined data/mined/crop511 \

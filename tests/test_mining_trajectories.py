@@ -11,7 +11,8 @@ def _track(tid, frames, fn, score=0.8):
 def test_interpolation_holes_and_min_length():
     frames = list(range(0, 10)) + list(range(14, 30)) + list(range(60, 75))
     tr = _track(1, frames, lambda f: [10 + 2 * f, 20, 16, 16])
-    out = postprocess([tr], (400, 200), PostConfig(min_length=5, smooth_sigma=0, link_gap=0, extend=0))
+    out = postprocess([tr], (400, 200), PostConfig(min_length=5, smooth_sigma=0, link_gap=0, extend=0, max_gap=20,
+                                                   extrapolate=0))
     assert len(out) == 1
     t = out[0]
     assert 12 in t.frames and not t.observed[list(t.frames).index(12)]  # a 4-frame gap: interpolated
@@ -20,6 +21,40 @@ def test_interpolation_holes_and_min_length():
     short = postprocess([_track(2, range(5), lambda f: [10, 10, 16, 16])], (400, 200), PostConfig())
     assert short == []  # under min_length
     assert postprocess([], (400, 200)) == []
+
+
+def test_ends_extrapolate_at_constant_velocity_inside_image_and_video():
+    # observed frames 10..29, the centre moving +3 px/frame in x, the width growing 1 % a frame
+    # (both lines in centre / log-size, what the fit assumes); a 60-frame video
+    truth = lambda f: [110 + 3 * f - 10 * 1.01 ** f, 50, 20 * 1.01 ** f, 20]  # noqa: E731
+    tr = _track(1, range(10, 30), truth)
+    cfg = PostConfig(min_length=5, smooth_sigma=0, link_gap=0, extend=0, extrapolate=6)
+    t = postprocess([tr], (400, 200), cfg, num_frames=60)[0]
+    assert list(t.frames) == list(range(4, 36))
+    assert not t.observed[:6].any() and not t.observed[-6:].any() and t.observed[6:-6].all()
+    for f in (4, 35):  # centre and log-size continue on the fitted line
+        k = list(t.frames).index(f)
+        want = truth(f)
+        assert np.allclose(t.boxes[k, :3], want[:3], atol=1e-6)
+    # the video's last frame and the image border stop it
+    t = postprocess([tr], (400, 200), cfg, num_frames=32)[0]
+    assert t.frames[-1] == 31
+    t = postprocess([tr], (199, 200), cfg, num_frames=60)[0]  # the centre reaches x = 200 at frame 30
+    assert t.frames[-1] == 29
+    # no forward growth without the video's length; off with 0
+    assert postprocess([tr], (400, 200), cfg)[0].frames[-1] == 29
+    off = postprocess([tr], (400, 200), PostConfig(min_length=5, smooth_sigma=0, link_gap=0, extend=0, extrapolate=0),
+                      num_frames=60)[0]
+    assert list(off.frames) == list(range(10, 30))
+
+
+def test_extrapolated_frames_do_not_count_against_a_short_track():
+    # 8 observed of 12 frames: kept at min_observed 0.5; with 10 extrapolated frames a side the
+    # fraction would fall to 8/32, but the filters look at the track itself
+    tr = _track(1, [20, 21, 22, 25, 26, 29, 30, 31], lambda f: [100 + f, 50, 20, 20])
+    cfg = PostConfig(min_length=5, min_observed=0.5, smooth_sigma=0, link_gap=0, extend=0, extrapolate=10)
+    t = postprocess([tr], (400, 200), cfg, num_frames=100)[0]
+    assert t.frames[0] == 10 and t.frames[-1] == 41
 
 
 def test_smoothing_reduces_jitter_and_keeps_ends():

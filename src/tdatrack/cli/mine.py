@@ -43,6 +43,11 @@ def register(sub) -> None:
                         "LK points and camera motion; official: the reference recipe (IoU ByteTrack, Kalman unused, "
                         "no post-processing)")
     p.add_argument("--min-length", type=int, default=10, help="shortest trajectory kept, in frames (default 10)")
+    p.add_argument("--max-gap", type=int, default=60,
+                   help="longest gap inside a trajectory that is interpolated, in frames (default 60)")
+    p.add_argument("--extrapolate", type=int, default=10,
+                   help="frames each trajectory end may grow by at constant velocity where the detector "
+                        "missed them (default 10; 0: off)")
     p.add_argument("--no-crops", action="store_true", help="tracks, index and report only")
     p.add_argument("--save-detections", action="store_true",
                    help="also write OUT/detections/<video>/<frame>.txt (re-associate later with --detector precomputed)")
@@ -72,6 +77,9 @@ def run(args) -> int:
         raise TdaError(f"--workers must be at least 1, got {args.workers}")
     if args.min_length < 1:
         raise TdaError(f"--min-length must be at least 1, got {args.min_length}")
+    for name in ("max_gap", "extrapolate"):
+        if getattr(args, name) < 0:
+            raise TdaError(f"--{name.replace('_', '-')} must be 0 or more, got {getattr(args, name)}")
     for name in ("box_threshold", "text_threshold", "nms_iou"):
         v = getattr(args, name)
         if v is not None and not 0 <= v <= 1:
@@ -90,7 +98,8 @@ def run(args) -> int:
                        class_names=args.class_names, device=args.device, box_threshold=args.box_threshold,
                        text_threshold=args.text_threshold, nms_iou=args.nms_iou, tiles=args.tiles,
                        association=args.association,
-                       min_length=args.min_length, crops=not args.no_crops, save_detections=args.save_detections,
+                       min_length=args.min_length, max_gap=args.max_gap, extrapolate=args.extrapolate,
+                       crops=not args.no_crops, save_detections=args.save_detections,
                        gt=args.gt, sim_seed=args.sim_seed)
     res = mine(videos, args.out, opts, shard=shard, workers=args.workers, overwrite=args.overwrite,
                progress=not args.quiet)

@@ -158,6 +158,8 @@ class MineOptions:
     tiles: int = 1  # yolox: also detect on a k x k grid of overlapping tiles (small, far objects)
     association: str = "tdatrack"
     min_length: int = 10
+    max_gap: int = 60  # post-processing: longest gap interpolated
+    extrapolate: int = 10  # post-processing: frames each trajectory end may grow by
     crops: bool = True
     save_detections: bool = False
     contact_frames: int = 12
@@ -311,7 +313,8 @@ def mine_video(video: VideoInput, opts: MineOptions, out: Path, detector=None, o
     n_hint = len(frames)
     associator = Associator(AssociationConfig.preset(opts.association))
     official = opts.association == "official"
-    post = PostConfig.none() if official else PostConfig(min_length=opts.min_length)
+    post = PostConfig.none() if official else PostConfig(min_length=opts.min_length, max_gap=opts.max_gap,
+                                                         extrapolate=opts.extrapolate)
     det_dir = _fresh_dir(out / "detections" / f".{video.name}.partial") if opts.save_detections else None
     t_det = t_assoc = 0.0
     n_frames = n_dets = with_dets = 0

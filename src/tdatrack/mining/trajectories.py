@@ -9,7 +9,9 @@ Mining sees the whole video, so this runs offline:
 2. extend: trajectory ends grow with detections no track took (the frames before a track was
    born or confirmed);
 3. per trajectory: gaps up to ``max_gap`` frames are interpolated linearly in centre and
-   log-size (longer gaps stay holes); Gaussian smoothing over time of centre and log-size;
+   log-size (longer gaps stay holes); the ends grow by up to ``extrapolate`` frames along a
+   constant-velocity line (the first and last frames a detector missed, inside the image and
+   the video); Gaussian smoothing over time of centre and log-size;
    clipping to the image; area and aspect filters; at least ``min_length`` frames, a fraction
    ``min_observed`` of them detections.
 
@@ -29,7 +31,7 @@ from .association import RawTrack
 class PostConfig:
     min_length: int = 10  # frames in a trajectory (interpolated ones included)
     min_observed: float = 0.3  # fraction of those frames that are detections
-    max_gap: int = 20  # gaps up to this are interpolated; longer ones stay holes
+    max_gap: int = 60  # gaps up to this are interpolated, longer ones stay holes (= link_gap: what linking bridged)
     interpolate: bool = True  # False: keep only the matched frames
     link_gap: int = 60  # max frames between tracklets joined by linking (0: no linking)
     link_distance: float = 1.0  # gate, in object sizes, at a 0-frame gap...
@@ -37,6 +39,11 @@ class PostConfig:
     extend: int = 30  # frames a trajectory end may grow by with detections no track took (0: off)
     extend_iou: float = 0.5  # gate against the constant-velocity extrapolation
     extend_gap: int = 3  # missed frames tolerated while extending
+    # frames each end may grow by along a constant-velocity line (centre and log-size) fitted to
+    # its last observed frames, where no detection was left to extend with; stops at the image
+    # border (0: off). The detector misses the first and last frames of a target as often as any
+    # others, and nothing else recovers them
+    extrapolate: int = 10
     smooth_sigma: float = 1.5  # Gaussian smoothing over frames (0: off)
     min_area: float = 16.0  # px² (the official miner drops ≤ 10)
     max_area_frac: float = 0.5  # of the image area
@@ -46,7 +53,8 @@ class PostConfig:
     @classmethod
     def none(cls) -> "PostConfig":
         """No post-processing at all (the official recipe): every matched frame kept as is."""
-        return cls(min_length=1, min_observed=0.0, interpolate=False, link_gap=0, extend=0, smooth_sigma=0.0,
+        return cls(min_length=1, min_observed=0.0, interpolate=False, link_gap=0, extend=0, extrapolate=0,
+                   smooth_sigma=0.0,
                    min_area=10.0,
                    max_area_frac=1e9, aspect=(0.0, float("inf")))
 
@@ -227,12 +235,58 @@ def extend_tracks(tracks: list[RawTrack], leftovers, cfg: PostConfig) -> list[Ra
     return tracks
 
 
+def extrapolate_ends(full: np.ndarray, st: np.ndarray, observed: np.ndarray, steps: int,
+                     image_size: tuple[int, int], num_frames: int | None, fit: int = 10):
+    """Grow a filled trajectory (frames ``full``, states ``st`` = cx, cy, log w, log h, score)
+    by up to ``steps`` frames at each end along the line fitted to the observed states of
+    its last (first) ``fit`` frames. It stops where the centre leaves the image, at frame 0
+    and at ``num_frames`` (no forward growth when that is unknown). New frames are not
+    observed; they keep the edge score."""
+    W, H = image_size
+    if steps <= 0 or observed.sum() < 3:
+        return full, st, observed
+    parts_f, parts_s = [full], [st]
+    for direction in (-1, 1):
+        idx = np.arange(min(fit, len(full)))
+        idx = idx if direction < 0 else len(full) - 1 - idx
+        idx = idx[observed[idx]]
+        if len(idx) < 3 or (direction > 0 and num_frames is None):
+            continue
+        edge = full[0] if direction < 0 else full[-1]
+        A = np.stack([full[idx] - edge, np.ones(len(idx))], 1).astype(np.float64)
+        coef, *_ = np.linalg.lstsq(A, st[idx, :4], rcond=None)
+        vel, at = coef[0], coef[1]
+        new = []
+        for k in range(1, steps + 1):
+            t = edge + direction * k
+            if t < 0 or (num_frames is not None and t >= num_frames):
+                break
+            x = at + vel * (t - edge)
+            if not (0 <= x[0] < W and 0 <= x[1] < H):
+                break
+            new.append((t, np.concatenate([x, st[0 if direction < 0 else -1, 4:]])))
+        if new:
+            f = np.array([t for t, _ in new])
+            v = np.stack([x for _, x in new])
+            if direction < 0:
+                parts_f.insert(0, f[::-1])
+                parts_s.insert(0, v[::-1])
+            else:
+                parts_f.append(f)
+                parts_s.append(v)
+    out_f = np.concatenate(parts_f)
+    return out_f, np.concatenate(parts_s), np.isin(out_f, full[observed])
+
+
 def postprocess(raw: list[RawTrack], image_size: tuple[int, int], cfg: PostConfig | None = None,
-                camera=None, leftovers=None) -> list[Trajectory]:
+                camera=None, leftovers=None, num_frames: int | None = None) -> list[Trajectory]:
     """``image_size`` is (width, height); ``camera`` and ``leftovers`` come from the associator
-    (its cumulative camera transforms and the detections no track took)."""
+    (its cumulative camera transforms and the detections no track took); ``num_frames`` bounds
+    the extrapolation of trajectory ends (default: the length of ``leftovers`` when given)."""
     cfg = cfg or PostConfig()
     W, H = image_size
+    if num_frames is None and leftovers:
+        num_frames = len(leftovers)
     out: list[Trajectory] = []
     for tr in extend_tracks(link_tracklets(raw, cfg, camera), leftovers, cfg):
         if not tr.frames:
@@ -250,6 +304,8 @@ def postprocess(raw: list[RawTrack], image_size: tuple[int, int], cfg: PostConfi
             full, st, observed = _fill(frames, state, cfg.max_gap)
         else:
             full, st, observed = frames, state, np.ones(len(frames), bool)
+        inner = (full[0], full[-1])
+        full, st, observed = extrapolate_ends(full, st, observed, cfg.extrapolate, image_size, num_frames)
         runs = np.split(np.arange(len(full)), np.flatnonzero(np.diff(full) > 1) + 1)
         for r in runs:  # smooth each contiguous run, never across a hole
             st[r, :4] = _gauss_smooth(st[r, :4], cfg.smooth_sigma)
@@ -262,9 +318,11 @@ def postprocess(raw: list[RawTrack], image_size: tuple[int, int], cfg: PostConfi
             aspect = bw / bh
         good = (bw > 0) & (bh > 0) & (area >= cfg.min_area) & (area <= cfg.max_area_frac * W * H) \
             & (aspect >= cfg.aspect[0]) & (aspect <= cfg.aspect[1])
-        if good.sum() < max(cfg.min_length, 1):
+        # length and observed fraction without the extrapolated ends: they only add to kept tracks
+        core = good & (full >= inner[0]) & (full <= inner[1])
+        if core.sum() < max(cfg.min_length, 1):
             continue
-        if not observed[good].any() or observed[good].sum() < cfg.min_observed * good.sum():
+        if not observed[core].any() or observed[core].sum() < cfg.min_observed * core.sum():
             continue
         sc = st[good, 4]
         if sc[observed[good]].mean() < cfg.min_mean_score:
