@@ -48,14 +48,16 @@ def main():
     ap.add_argument("overrides", nargs="*")
     args = ap.parse_args()
     work = Path(args.work)
+    test_name = Path(args.test).resolve().name
     scores: dict[str, dict[str, list[float]]] = {}
     times: dict[str, list[float]] = {}
     def score(name: str, who: list[str], stem: str, into: dict[str, list[float]]) -> None:
         """`tdatrack test` (resumable) + `eval` of one tracker on the night and day scenes."""
         for domain in ("night", "day"):
-            res = work / "results" / domain
+            # results are keyed by the test set: sequence names repeat across synth outputs
+            res = work / "results" / test_name / domain
             sh("test", *who, "--name", name, "--root", f"{args.test}/{domain}", "--out", str(res))
-            js = work / f"{stem}-{domain}.json"
+            js = work / f"{stem}-{test_name}-{domain}.json"
             sh("eval", "--root", f"{args.test}/{domain}", "--results", str(res), "--trackers", name,
                "--json", str(js))
             r = json.loads(js.read_text())["trackers"][name]
