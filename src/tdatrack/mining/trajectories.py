@@ -245,7 +245,7 @@ def extrapolate_ends(full: np.ndarray, st: np.ndarray, observed: np.ndarray, ste
     W, H = image_size
     if steps <= 0 or observed.sum() < 3:
         return full, st, observed
-    parts_f, parts_s = [full], [st]
+    parts_f, parts_s, parts_o = [full], [st], [observed]
     for direction in (-1, 1):
         idx = np.arange(min(fit, len(full)))
         idx = idx if direction < 0 else len(full) - 1 - idx
@@ -253,9 +253,7 @@ def extrapolate_ends(full: np.ndarray, st: np.ndarray, observed: np.ndarray, ste
         if len(idx) < 3 or (direction > 0 and num_frames is None):
             continue
         edge = full[0] if direction < 0 else full[-1]
-        A = np.stack([full[idx] - edge, np.ones(len(idx))], 1).astype(np.float64)
-        coef, *_ = np.linalg.lstsq(A, st[idx, :4], rcond=None)
-        vel, at = coef[0], coef[1]
+        at, vel = _fit(full[idx], st[idx, :4], edge)
         new = []
         for k in range(1, steps + 1):
             t = edge + direction * k
@@ -269,13 +267,12 @@ def extrapolate_ends(full: np.ndarray, st: np.ndarray, observed: np.ndarray, ste
             f = np.array([t for t, _ in new])
             v = np.stack([x for _, x in new])
             if direction < 0:
-                parts_f.insert(0, f[::-1])
-                parts_s.insert(0, v[::-1])
-            else:
-                parts_f.append(f)
-                parts_s.append(v)
-    out_f = np.concatenate(parts_f)
-    return out_f, np.concatenate(parts_s), np.isin(out_f, full[observed])
+                f, v = f[::-1], v[::-1]
+            at_end = len(parts_f) if direction > 0 else 0
+            parts_f.insert(at_end, f)
+            parts_s.insert(at_end, v)
+            parts_o.insert(at_end, np.zeros(len(f), bool))
+    return np.concatenate(parts_f), np.concatenate(parts_s), np.concatenate(parts_o)
 
 
 def postprocess(raw: list[RawTrack], image_size: tuple[int, int], cfg: PostConfig | None = None,

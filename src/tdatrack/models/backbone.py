@@ -38,7 +38,8 @@ class TemporalAdaptiveConv(nn.Module):
         # official op order (per-frame kernels, grouped conv): bit-identical to the
         # official code, slower; see ``set_exact_numerics``
         self.per_frame_kernel = False
-        # an inference kernel for the dense conv (the fast engine's Winograd conv), or None
+        # an inference kernel ``fast_conv(x, bias)`` for the dense conv and its per-frame bias
+        # (the fast engine's Winograd conv), or None
         self.fast_conv: nn.Module | None = None
         nn.init.kaiming_uniform_(self.weight, a=5 ** 0.5)
         fan_in = in_channels * kernel_size * kernel_size
@@ -75,8 +76,9 @@ class TemporalAdaptiveConv(nn.Module):
                            bias.reshape(-1), groups=b * l)
             return out.reshape(b * l, -1, *out.shape[-2:]), new_window
         xs = (x * (1.0 + alpha)[..., None, None]).reshape(b * l, c, h, w)
-        out = F.conv2d(xs, self.weight) if self.fast_conv is None else self.fast_conv(xs)
-        return out + bias[:, :, None, None], new_window
+        if self.fast_conv is not None:
+            return self.fast_conv(xs, bias), new_window
+        return F.conv2d(xs, self.weight) + bias[:, :, None, None], new_window
 
 
 class TemporalAlexNet(nn.Module):

@@ -90,22 +90,18 @@ def lower_precision(net: TCTrackNet, dtype: torch.dtype) -> TCTrackNet:
     return net
 
 
-def use_winograd(net: nn.Module) -> int:
+def use_winograd(net: nn.Module) -> None:
     """Swap every conv that :mod:`.winograd` accepts for its Winograd form (in place,
-    after folding); returns how many were swapped. Pass the backbone: on the small
-    output grid of the heads (a few tiles) the batched GEMM is too short to pay."""
-    count = 0
+    after folding). Pass the backbone: on the small output grid of the heads (a few
+    tiles) the batched GEMM is too short to pay."""
     for module in list(net.modules()):
         if isinstance(module, TemporalAdaptiveConv):
             tile = winograd_tile(module.weight.shape[-1], module.in_channels, module.out_channels)
             if tile is not None:
                 module.fast_conv = WinogradConv2d(module.weight, None, 0, tile)
-                count += 1
         for name, child in module.named_children():
             if isinstance(child, nn.Conv2d) and (tile := conv_tile(child)) is not None:
                 setattr(module, name, WinogradConv2d.from_conv(child, tile))
-                count += 1
-    return count
 
 
 def fuse_for_inference(model: TCTrackNet, channels_last: bool = True,

@@ -73,7 +73,9 @@ class WinogradConv2d(nn.Module):
     def from_conv(cls, conv: nn.Conv2d, tile: int = 4) -> "WinogradConv2d":
         return cls(conv.weight, conv.bias, conv.padding[0], tile)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, bias: torch.Tensor | None = None) -> torch.Tensor:
+        """``bias``: a per-sample bias (N, Cout) instead of the module's own (the temporal
+        conv's per-frame bias), added in the same pass."""
         n_, c, h, w = x.shape
         m, r, n, p = self.m, self.r, self.n, self.padding
         ho, wo = h + 2 * p - r + 1, w + 2 * p - r + 1
@@ -89,7 +91,8 @@ class WinogradConv2d(nn.Module):
         y = (self.ka @ prod.view(n * n, tiles_n * k)).view(m, m, n_, th, tw, k)
         # the bias add is the pass that gathers the tiles into image order
         out = y.new_empty(n_, th, m, tw, m, k)
-        y = torch.add(y.permute(2, 3, 0, 4, 1, 5), self.bias, out=out).view(n_, th * m, tw * m, k)
+        b = self.bias if bias is None else bias.reshape(n_, 1, 1, 1, 1, k)
+        y = torch.add(y.permute(2, 3, 0, 4, 1, 5), b, out=out).view(n_, th * m, tw * m, k)
         if th * m != ho or tw * m != wo:
             y = y[:, :ho, :wo]
         return y.permute(0, 3, 1, 2)
