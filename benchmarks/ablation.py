@@ -28,6 +28,11 @@ ROWS = {
     "+OM+TC": ["da.enabled=true", "da.align=both", "da.discriminator.kind=plain"],
     "TDA": ["da.enabled=true", "da.align=both", "da.discriminator.kind=tc"],
 }
+# beyond the paper, on request (--rows): TDA plus the tracking loss on the mined pseudo-labels
+EXTRA_ROWS = {
+    "TDA+PL": ["da.enabled=true", "da.align=both", "da.discriminator.kind=tc", "da.target_loss_weight=1.0"],
+}
+ALL_ROWS = {**ROWS, **EXTRA_ROWS}
 
 
 def sh(*args: str) -> None:
@@ -36,14 +41,15 @@ def sh(*args: str) -> None:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--train-day", required=True)
+    ap.add_argument("--train-day", required=True, nargs="+", help="day synth folders (labelled source)")
     ap.add_argument("--mined", required=True, help="crop511 folder written by tdatrack mine")
     ap.add_argument("--test", required=True, help="synth output with day/ and night/")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1])
     ap.add_argument("--preset", default="cpu-tiny")
     ap.add_argument("--work", default="runs/ablation")
     ap.add_argument("--md", default=str(Path(__file__).with_name("ablation.md")))
-    ap.add_argument("--rows", nargs="+", choices=list(ROWS), default=list(ROWS), help="rows to run (default: all)")
+    ap.add_argument("--rows", nargs="+", choices=list(ALL_ROWS), default=list(ROWS),
+                    help="rows to run (default: the paper's four)")
     ap.add_argument("--peers", nargs="*", default=[], help="OpenCV peers scored on the same scenes (csrt kcf ...)")
     ap.add_argument("overrides", nargs="*")
     args = ap.parse_args()
@@ -64,17 +70,18 @@ def main():
             for m in ("success", "precision", "norm_precision"):
                 into.setdefault(f"{domain}_{m}", []).append(r[m])
 
-    rows = [r for r in ROWS if r in args.rows]
+    source = "[" + ", ".join(f"{{kind: frames, root: {r}}}" for r in args.train_day) + "]"
+    rows = [r for r in ALL_ROWS if r in args.rows]
     if "Baseline" not in rows:
         rows.insert(0, "Baseline")  # the reference of the relative column
     for row in rows:
-        extra = ROWS[row]
+        extra = ALL_ROWS[row]
         for seed in args.seeds:
             tag = f"{row.replace('+', 'p')}-s{seed}"
             out = work / tag
             if not (out / "model.pt").is_file() or not (out / "done").is_file():
                 t0 = time.time()
-                sh("train", "--config", args.preset, f"data.source.0.root={args.train_day}",
+                sh("train", "--config", args.preset, f"data.source={source}",
                    f"data.target.0.root={args.mined}", f"seed={seed}", f"out={out}", *extra, *args.overrides,
                    *(["--resume"] if (out / "last.pt").is_file() else []))
                 (out / "done").write_text(f"{time.time() - t0:.0f}\n")

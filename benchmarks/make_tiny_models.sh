@@ -2,15 +2,16 @@
 # Reproduces the shipped models tda-tiny and baseline-tiny, the ablation rows beside them
 # and their night scores (benchmarks/ablation.md):
 #   bash benchmarks/make_tiny_models.sh [WORKDIR]
-# Everything runs on the CPU (2 shared cores: Baseline 20 min, each DA row about 45 min);
-# same seeds, same weights.
+# Everything runs on the CPU (2 cores: the day pre-training about 45 min, then each row of the
+# ablation fine-tunes it: Baseline about 7 min, each DA row about 15 min); same seeds, same weights.
 set -euo pipefail
 W="${1:-.}"
 HERE="$(cd "$(dirname "$0")" && pwd)"
 mkdir -p "$W" && cd "$W"
 # training scenes (day = labelled source, night = unlabelled target) and unseen test scenes
 tdatrack synth data/synth-train --sequences 24 --frames 150 --domain both --size 640x360 --seed 100
-tdatrack synth data/synth-test --sequences 8 --frames 150 --domain both --size 640x360 --seed 9000
+tdatrack synth data/synth-train2 --sequences 72 --frames 150 --domain both --size 640x360 --seed 200
+tdatrack synth data/synth-test24 --sequences 24 --frames 150 --domain both --size 640x360 --seed 9100
 # pseudo-labels for the night target: prompt-driven mining. No open-vocabulary detector's
 # weights exist offline and YOLOX-Nano recognises 7 % of the synthetic sprites
 # (benchmarks/mining.md), so the detections are the night GT through the simulated
@@ -21,9 +22,12 @@ tdatrack synth data/synth-test --sequences 8 --frames 150 --domain both --size 6
 # defaults since then interpolate longer gaps and extrapolate trajectory ends)
 tdatrack mine --videos data/synth-train/night/data_seq --prompt "object" --detector simulated \
     --gt data/synth-train/night --out data/mined --max-gap 20 --extrapolate 0
-# the four rows of Table III, same budget each (the tda-tiny recipe); Baseline and TDA are
-# baseline-tiny and tda-tiny
-python "$HERE/ablation.py" --train-day data/synth-train/day --mined data/mined/crop511 \
-    --test data/synth-test --seeds 123456 --preset tda-tiny --work runs/ablation --peers csrt kcf
+# the day pre-training every row starts from (TDA-Track fine-tunes a TCTrack trained by day)
+tdatrack train --config day-tiny out=runs/day-tiny
+# the four rows of Table III, each fine-tuning day-tiny with the same budget (the tda-tiny
+# recipe); Baseline and TDA are baseline-tiny and tda-tiny
+python "$HERE/ablation.py" --train-day data/synth-train/day data/synth-train2/day --mined data/mined/crop511 \
+    --test data/synth-test24 --seeds 123456 --preset tda-tiny --work runs/ablation --peers csrt kcf \
+    pretrained=runs/day-tiny/model.pt
 cp runs/ablation/TDA-s123456/model.pt tda-tiny.pt
 cp runs/ablation/Baseline-s123456/model.pt baseline-tiny.pt

@@ -118,7 +118,8 @@ def main():
     ap.add_argument("--checkpoint", default=None)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--frames", type=int, default=120)
-    ap.add_argument("--rounds", type=int, default=3, help="alternating timing rounds (median reported)")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="alternating timing rounds (the median and the quietest round are reported)")
     ap.add_argument("--official", type=Path, default=None, help="folder holding the official pysot/ package")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -156,8 +157,12 @@ def main():
         line = f"{size[0]}x{size[1]}: " + "; ".join(
             f"{k} {1000 * t:.1f} ms = {1 / t:.1f} FPS" for k, t in med.items())
         if args.official:
+            # other tenants only ever add time: the quietest round of each is the least disturbed figure
+            best = {k: min(v) for k, v in times.items()}
             line += f"; speed-up x{med['official'] / med['tdatrack']:.2f} (per round: " + ", ".join(
                 f"x{o / f:.2f}" for o, f in zip(times["official"], times["tdatrack"])) + ")"
+            line += (f"; quietest rounds: tdatrack {1000 * best['tdatrack']:.1f} ms, official "
+                     f"{1000 * best['official']:.1f} ms, x{best['official'] / best['tdatrack']:.2f}")
         print(line)
         st = stages(runs["tdatrack"], frames, boxes[0])
         print("   stages (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in st.items()))

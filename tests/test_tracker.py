@@ -8,7 +8,7 @@ from helpers import random_net, tiny_config
 from tdatrack.config import ModelConfig, TrackConfig
 from tdatrack.errors import TdaError
 from tdatrack.geometry import Geometry, decode_loc
-from tdatrack.tracking.crop import context_size, crop_window, get_subwindow
+from tdatrack.tracking.crop import channel_mean, context_size, crop_window, get_subwindow
 from tdatrack.tracking.tracker import Tracker
 
 
@@ -38,6 +38,18 @@ def test_crop_pads_with_the_truncated_mean_at_the_border():
     # entirely outside the image: all padding
     out = get_subwindow(img, (-100.0, -100.0), 9, 9, pad)
     assert (out == [10, 20, 30]).all()
+
+
+def test_channel_mean_equals_numpy_bit_for_bit():
+    # the padding value is truncated to uint8: one ulp below an integer mean would change it
+    rng = np.random.default_rng(3)
+    images = [np.full((37, 53, 3), v, np.uint8) for v in (0, 1, 7, 100, 255)]
+    images += [rng.integers(0, 256, (h, w, 3), dtype=np.uint8) for h, w in ((1, 1), (360, 640), (511, 511))]
+    for im in images:
+        assert np.array_equal(channel_mean(im), im.mean(axis=(0, 1)))
+    assert channel_mean(np.full((4, 4, 3), 100, np.uint8)).astype(np.uint8).tolist() == [100, 100, 100]
+    grey = rng.integers(0, 256, (9, 11), dtype=np.uint8)
+    assert channel_mean(grey).tolist() == [grey.mean()]
 
 
 def test_crop_resizes_to_the_model_size():

@@ -370,6 +370,12 @@ def test_bad_training_input(tmp_path):
     base.data.source = []
     with pytest.raises(TdaError, match="data.source is empty"):
         Trainer(base, device="cpu", progress=False)
+    # the shipped fine-tuning presets name the day pre-training they start from
+    tda = load_train_config("tda-tiny", [f"out={tmp_path}", f"pretrained={tmp_path / 'no-day-tiny.pt'}"])
+    with pytest.raises(TdaError, match="pretrained: checkpoint not found"):
+        Trainer(tda, device="cpu", progress=False)
+    assert load_train_config("tda-tiny").pretrained == load_train_config("baseline-tiny").pretrained != ""
+    assert not load_train_config("day-tiny").da.enabled
 
 
 def test_crop_cache_reads_both_layouts(tmp_path):
@@ -422,5 +428,5 @@ def test_saturated_regression_cells_still_learn(legacy):
     (iou + dis).backward()
     g = pred.grad[0, 0, n // 2, n // 2]
     # the value is clamped either way (same loss); only the fix lets the gradient pull it back
-    assert float(iou) > 0.1
+    assert float(iou.detach()) > 0.1
     assert (g == 0) if legacy else (g > 0)

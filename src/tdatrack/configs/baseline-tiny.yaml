@@ -1,5 +1,5 @@
-# The shipped `baseline-tiny` model: the same network, data and budget as tda-tiny,
-# day data only (no domain adaptation).
+# The shipped `baseline-tiny` model: the same start (`day-tiny`), data and fine-tuning
+# budget as tda-tiny, day data only (no domain adaptation).
 base: tda-tiny
 da:
   enabled: false

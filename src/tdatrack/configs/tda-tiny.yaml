@@ -1,10 +1,13 @@
-# The shipped `tda-tiny` model: cpu-tiny, day synth as the labelled source, the night
-# renderings of the same training scenes, mined by `tdatrack mine`, as the target.
-# Reproduce with benchmarks/make_tiny_models.sh.
+# The shipped `tda-tiny` model. As TDA-Track fine-tunes a TCTrack trained by day, it starts
+# from `day-tiny` (run that first) and adapts it for 300 steps: day synth as the labelled
+# source, the night renderings of 24 of those scenes, mined by `tdatrack mine`, as the
+# unlabelled target. Reproduce with benchmarks/make_tiny_models.sh.
 base: cpu-tiny
+pretrained: runs/day-tiny/model.pt
 data:
   source:
     - {kind: frames, root: data/synth-train/day}
+    - {kind: frames, root: data/synth-train2/day}
   target:
     - {kind: crop_cache, root: data/mined/crop511}
 da:
@@ -16,7 +19,12 @@ da:
   adv_weight: 1.0
   d_lr: 0.001
 optim:
-  epochs: 8
+  epochs: 4
   iters_per_epoch: 75
+  # a fine-tune: no warm-up, a fifth of the pre-training peak, decaying to a quarter of that
+  base_lr: 0.001
+  encoder_lr: 0.001
+  warmup_epochs: 0
+  lr_end: 0.25
 seed: 123456
 out: runs/tda-tiny

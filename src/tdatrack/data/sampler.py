@@ -15,6 +15,7 @@ import torch
 
 from ..geometry import Geometry
 from ..train.labels import make_labels
+from ..tracking.crop import channel_mean
 from .train_sets import CACHE_EXEMPLAR, TrainSet
 
 # PCA lighting noise of the SiamFC/pysot colour augmentation (RGB eigen-basis scaled by the eigenvalues)
@@ -151,7 +152,7 @@ class TrackingSamples(torch.utils.data.Dataset):
         ta = self.template_aug
         tdraw = (1 + rng.uniform(-1, 1) * ta.scale, 1 + rng.uniform(-1, 1) * ta.scale,
                  rng.uniform(-1, 1) * ta.shift, rng.uniform(-1, 1) * ta.shift)
-        pad = zimg.mean(axis=(0, 1))
+        pad = channel_mean(zimg)
         z, _ = _warp(zimg, zbox, e, CACHE_EXEMPLAR, tdraw, pad)  # the context square (127 cache px) → e px
         z = z.astype(np.float32)
         if rng.random() < ta.color:
@@ -164,7 +165,7 @@ class TrackingSamples(torch.utils.data.Dataset):
         searches, box = [], None
         for fi in prev + [xi]:
             img, b = s.crop(video, track, fi)
-            crop, box = _warp(img, b, x, window, sdraw, img.mean(axis=(0, 1)))
+            crop, box = _warp(img, b, x, window, sdraw, channel_mean(img))
             crop = crop.astype(np.float32)
             if rng.random() < sa.color:
                 crop = _color(crop, rng)

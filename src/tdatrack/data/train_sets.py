@@ -24,7 +24,7 @@ import numpy as np
 
 from ..errors import TdaError
 from ..fileio import atomic_write_bytes, atomic_write_text
-from ..tracking.crop import context_size, get_subwindow
+from ..tracking.crop import channel_mean, context_size, get_subwindow
 
 CACHE_SIZE = 511  # side of a cached search crop
 CACHE_EXEMPLAR = 127  # the context square s_z maps to this many cache pixels
@@ -59,7 +59,7 @@ def cache_crop(image: np.ndarray, box_xyxy, context_amount: float = 0.5) -> np.n
     s_z = context_size(w, h, context_amount)
     s_x = s_z * CACHE_SIZE / CACHE_EXEMPLAR
     center = (x1 + w / 2, y1 + h / 2)
-    return get_subwindow(image, center, CACHE_SIZE, max(1, round(s_x)), image.mean(axis=(0, 1)))
+    return get_subwindow(image, center, CACHE_SIZE, max(1, round(s_x)), channel_mean(image))
 
 
 def _clean_tracks(videos: list[Video], source: str) -> list[Video]:

@@ -17,7 +17,7 @@ import torch
 from ..config import TrackConfig, TrackerConfig
 from ..errors import TdaError
 from ..geometry import Geometry, decode_loc
-from .crop import context_size, get_subwindow
+from .crop import channel_mean, context_size, get_subwindow
 
 
 def _validate_image(image: np.ndarray) -> np.ndarray:
@@ -154,7 +154,7 @@ class Tracker:
         self.center = np.array([x + w / 2, y + h / 2], dtype=np.float64)
         self.size = np.array([w, h], dtype=np.float64)
         self.s_z0 = round(context_size(w, h, self.config.context_amount))
-        self.pad = image.mean(axis=(0, 1))
+        self.pad = channel_mean(image)
         z = get_subwindow(image, self.center, geo.exemplar_size, self.s_z0, self.pad)
         s_x = self.s_z0 * geo.instance_size / geo.exemplar_size
         x0 = get_subwindow(image, self.center, geo.instance_size, round(s_x), self.pad)
