@@ -30,7 +30,7 @@ ROWS = {
 }
 # beyond the paper, on request (--rows): TDA plus the tracking loss on the mined pseudo-labels
 EXTRA_ROWS = {
-    "TDA+PL": ["da.enabled=true", "da.align=both", "da.discriminator.kind=tc", "da.target_loss_weight=1.0"],
+    "TDA+PL": [*ROWS["TDA"], "da.target_loss_weight=1.0"],
 }
 ALL_ROWS = {**ROWS, **EXTRA_ROWS}
 
@@ -70,7 +70,7 @@ def main():
             for m in ("success", "precision", "norm_precision"):
                 into.setdefault(f"{domain}_{m}", []).append(r[m])
 
-    source = "[" + ", ".join(f"{{kind: frames, root: {r}}}" for r in args.train_day) + "]"
+    source = json.dumps([{"kind": "frames", "root": r} for r in args.train_day])  # JSON is YAML
     rows = [r for r in ALL_ROWS if r in args.rows]
     if "Baseline" not in rows:
         rows.insert(0, "Baseline")  # the reference of the relative column

@@ -27,7 +27,6 @@ tdatrack train --config day-tiny out=runs/day-tiny
 # the four rows of Table III, each fine-tuning day-tiny with the same budget (the tda-tiny
 # recipe); Baseline and TDA are baseline-tiny and tda-tiny
 python "$HERE/ablation.py" --train-day data/synth-train/day data/synth-train2/day --mined data/mined/crop511 \
-    --test data/synth-test24 --seeds 123456 --preset tda-tiny --work runs/ablation --peers csrt kcf \
-    pretrained=runs/day-tiny/model.pt
+    --test data/synth-test24 --seeds 123456 --preset tda-tiny --work runs/ablation --peers csrt kcf
 cp runs/ablation/TDA-s123456/model.pt tda-tiny.pt
 cp runs/ablation/Baseline-s123456/model.pt baseline-tiny.pt

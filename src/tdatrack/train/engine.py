@@ -169,10 +169,10 @@ class Trainer:
     def _load_pretrained(self, path: str) -> None:
         from ..models.checkpoint import (_read_raw, check_state_dict, convert_official_state_dict, load_checkpoint)
 
-        if not Path(path).is_file():
-            raise TdaError(f"pretrained: checkpoint not found: {path} (train the model it names first, "
-                           f"or set pretrained= to another checkpoint or to nothing)")
-        raw = _read_raw(Path(path))
+        try:
+            raw = _read_raw(Path(path))
+        except TdaError as exc:  # name the config key: the shipped fine-tuning presets point at day-tiny
+            raise TdaError(f"pretrained: {exc}") from None
         if isinstance(raw, dict) and raw.get("format") == "tdatrack-checkpoint":
             state, _, _ = load_checkpoint(path)
         else:
