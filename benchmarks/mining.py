@@ -189,6 +189,7 @@ def methods():
                                                     PostConfig(), False),
         "ours, gaps ≤ 20 interpolated, no extrapolation (the shipped models' mining)":
             (ours, PostConfig(max_gap=20, extrapolate=0), True),
+        "ours, cheap LK (--association cheap-lk)": (AssociationConfig.cheap_lk(), PostConfig(), True),
         "ours": (ours, PostConfig(), True),
     }
 

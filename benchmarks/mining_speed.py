@@ -8,7 +8,7 @@ Grounding DINO and OWLv2 on their real architectures with random weights (no wei
 here; the compute is the same), when transformers is installed — Swin-T Grounding DINO and
 OWLv2 B/16 at their processors' default input sizes.
 
-    python benchmarks/mining_speed.py [--frames 1000] [--objects 20] [--no-hf]   # also writes mining_speed.md
+    python benchmarks/mining_speed.py [--frames 1000] [--objects 20] [--rounds 3] [--no-hf]   # also writes mining_speed.md
 """
 
 from __future__ import annotations
@@ -120,6 +120,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--frames", type=int, default=1000)
     p.add_argument("--objects", type=int, default=20)
+    p.add_argument("--rounds", type=int, default=3, help="interleaved timing rounds (median reported)")
     p.add_argument("--no-hf", action="store_true", help="skip the Grounding DINO / OWLv2 timings")
     p.add_argument("--out", default=str(HERE / "mining_speed.md"))
     args = p.parse_args(argv)
@@ -138,11 +139,19 @@ def main(argv=None):
           f"({np.mean([len(d) for d in dets]):.1f} detections a frame), {os.cpu_count()} CPU cores:")
     rows = [("ours without LK points / camera motion (--association fast)", AssociationConfig(use_points=False,
                                                                                  camera_motion=False), False),
+            ("ours, cheap LK (--association cheap-lk)", AssociationConfig.cheap_lk(), True),
             ("ours (--association tdatrack: LK points + camera motion)", AssociationConfig(), True),
             ("official recipe (IoU ByteTrack)", AssociationConfig.official(), False)]
-    for name, cfg, use in rows:
-        fps, post_ms = time_association(images, dets, cfg, use)
-        print(f"  {name}: {fps:,.0f} frames/s; post-processing {post_ms:.0f} ms for the whole video")
+    # interleaved rounds: the VM's speed drifts, so every method sees the same conditions
+    res = {name: [] for name, _, _ in rows}
+    for _ in range(args.rounds):
+        for name, cfg, use in rows:
+            res[name].append(time_association(images, dets, cfg, use))
+    for name, _, _ in rows:
+        fps = sorted(r[0] for r in res[name])
+        post_ms = np.median([r[1] for r in res[name]])
+        print(f"  {name}: {np.median(fps):,.0f} frames/s (rounds {fps[0]:,.0f}–{fps[-1]:,.0f}); "
+              f"post-processing {post_ms:.0f} ms for the whole video")
 
     shared = Path(os.environ.get("TDATRACK_SHARED", HERE.parent.parent / "shared"))
     onnx = shared / "models" / "yolox-nano" / "yolox_nano.onnx"

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from tdatrack.mining.association import AssociationConfig, Associator, associate, linear_assignment, per_frame_tracks
 from tdatrack.mining.detectors import Detections
@@ -90,7 +91,9 @@ def test_empty_frames_and_no_images():
     assert a.finish() == [] and len(a.camera) == 5 and len(a.leftovers) == 5
 
 
-def test_lk_points_and_camera_jerk(tmp_path):
+@pytest.mark.parametrize("lk", [{}, dict(flow_side=100, lk_window=9, lk_levels=2, lk_iters=10, fb_check=False)],
+                         ids=["default", "cheap-lk"])
+def test_lk_points_and_camera_jerk(tmp_path, lk):
     # textured objects on a textured background that jumps (a UAV jerk) by 12 px in frame 12
     gt = make_video(tmp_path / "v", n_frames=24, size=(200, 150), objects=2, seed=3)
     import cv2
@@ -104,7 +107,7 @@ def test_lk_points_and_camera_jerk(tmp_path):
     for t in range(24):
         keep = [k for k in range(2) if t not in (12, 13)]  # the detector misses the jerk frames
         dets.append(_dets([gt[t, k] for k in keep], [0.9] * len(keep)))
-    a = Associator(AssociationConfig())
+    a = Associator(AssociationConfig(**lk))
     for t in range(24):
         a.update(dets[t], frames[t])
     tracks = [t for t in a.finish() if len(t.frames) > 3]
@@ -114,3 +117,43 @@ def test_lk_points_and_camera_jerk(tmp_path):
     # without points and camera motion the jump (+ missed frames) breaks the tracks
     b = associate(dets, frames, AssociationConfig(use_points=False, camera_motion=False))
     assert len([t for t in b if len(t.frames) > 3]) > 2
+
+
+def test_point_consensus_is_the_median_rule():
+    """Without the forward-backward test a point survives when its motion is within
+    max(1.5 px, 10 % of the track's size) of its track's median motion (valid points only)."""
+    rng = np.random.default_rng(0)
+    a = Associator(AssociationConfig(fb_check=False))
+    old = rng.normal(size=(6, 9, 2)) * 5
+    d = rng.normal(size=(6, 9, 2)) * 2
+    valid = rng.random((6, 9)) > 0.3
+    valid[0] = False  # a track without live points
+    valid[1] = [True] + [False] * 8  # one point: its own median
+    a._pred = np.tile([0.0, 0.0, 20.0, 20.0], (6, 1))
+    got = a._consensus(old, old + d, valid)
+    for i in range(6):
+        v = np.flatnonzero(valid[i])
+        if not len(v):
+            assert not got[i].any()
+            continue
+        med = np.median(d[i, v], axis=0)
+        ref = np.linalg.norm(d[i] - med, axis=1) <= 2.0
+        assert (got[i] == (valid[i] & ref)).all()
+    assert got[1, 0]
+
+
+def test_flow_check_mask_limits_the_backward_pass():
+    import cv2
+
+    from tdatrack.mining.association import _Flow
+
+    rng = np.random.default_rng(1)
+    img = cv2.GaussianBlur(rng.integers(0, 255, (120, 160)).astype(np.uint8), (0, 0), 2)
+    moved = np.roll(img, (2, 3), (0, 1))  # +3 px in x, +2 px in y
+    f = _Flow(160, 9, 2, 10)
+    pts = np.array([[40.0, 40.0], [80.0, 60.0], [120.0, 80.0]])
+    q_all, ok_all = f.track(f.gray(img), f.gray(moved), pts, check=True)
+    q_none, ok_none = f.track(f.gray(img), f.gray(moved), pts, check=np.zeros(3, bool))
+    assert ok_all.all() and ok_none.all()
+    np.testing.assert_allclose(q_all - pts, [[3, 2]] * 3, atol=0.2)
+    np.testing.assert_array_equal(q_all, q_none)  # the forward pass is the same either way

@@ -38,9 +38,10 @@ def register(sub) -> None:
     p.add_argument("--tiles", type=int, default=1, choices=[1, 2, 3],
                    help="yolox: also detect on a KxK grid of overlapping tiles, for small far objects (K+1 "
                         "squared-ish times slower; default 1: the whole frame only)")
-    p.add_argument("--association", default="tdatrack", choices=["tdatrack", "fast", "official"],
-                   help="tdatrack: Kalman + LK points + camera motion + post-processing; fast: the same without the "
-                        "LK points and camera motion; official: the reference recipe (IoU ByteTrack, Kalman unused, "
+    p.add_argument("--association", default="tdatrack", choices=["tdatrack", "cheap-lk", "fast", "official"],
+                   help="tdatrack: Kalman + LK points + camera motion + post-processing; cheap-lk: the same with a "
+                        "cheaper LK pass (320 px, 9x9 windows, no backward check of the track points); fast: without "
+                        "the LK points and camera motion; official: the reference recipe (IoU ByteTrack, Kalman unused, "
                         "no post-processing)")
     p.add_argument("--min-length", type=int, default=10, help="shortest trajectory kept, in frames (default 10)")
     p.add_argument("--max-gap", type=int, default=60,

@@ -16,7 +16,8 @@ read):
 * the fine cue in the spirit of NetTrack's points: a grid of points inside each track, carried
   by pyramidal Lucas–Kanade (forward–backward checked) from frame to frame, and the fraction of
   them inside a detection (times an area-ratio term) mixed into the similarity. CoTracker is
-  replaced by OpenCV's LK: no weights, ~1 ms a frame.
+  replaced by OpenCV's LK: no weights. Background and track points share one LK pass a frame
+  (OpenCV's Python binding cannot take prebuilt pyramids, so each call rebuilds them).
 
 All tracks live in arrays (structure of arrays): the Kalman steps, IoUs and point tests are a
 few numpy calls per frame whatever the number of tracks.
@@ -53,6 +54,13 @@ class AssociationConfig:
     point_weight: float = 0.5  # similarity = (1-w) IoU + w points, for tracks with points
     grid: int = 3  # points per side inside each track (NetTrack: 3x3)
     flow_side: int = 640  # LK runs on frames downscaled to this longest side
+    lk_window: int = 15  # LK window side (pixels of the downscaled frame)
+    lk_levels: int = 3  # pyramid levels above the base
+    lk_iters: int = 20  # iterations per level
+    lk_min_eig: float = 1e-4  # LK's minimum-eigenvalue test (flat, textureless windows fail it)
+    fb_check: bool = True  # forward-backward check of the tracks' points (else: a track consensus)
+    camera_fb_check: bool = True  # the same for the background points (else: RANSAC alone)
+    camera_grid: tuple[int, int] = (12, 8)  # background points across x, y
     std_pos: float = 1 / 20  # KF noise weights (ByteTrack's)
     std_vel: float = 1 / 160
 
@@ -66,6 +74,13 @@ class AssociationConfig:
                    duplicate_iou=0.85, use_kalman=False, use_points=False, camera_motion=False)
 
     @classmethod
+    def cheap_lk(cls) -> "AssociationConfig":
+        """Ours with a cheaper LK pass: frames at 320 px, 9x9 windows, 2 levels, 10 iterations,
+        the tracks' points judged by their track's consensus instead of a backward pass
+        (the background points keep it: the camera estimate needs it). ~2.5x faster."""
+        return cls(flow_side=320, lk_window=9, lk_levels=2, lk_iters=10, fb_check=False)
+
+    @classmethod
     def preset(cls, name: str) -> "AssociationConfig":
         if name in ("tdatrack", "ours", "default"):
             return cls()
@@ -73,9 +88,11 @@ class AssociationConfig:
             return cls(use_points=False, camera_motion=False)
         if name == "official":
             return cls.official()
+        if name == "cheap-lk":
+            return cls.cheap_lk()
         from ..errors import TdaError
 
-        raise TdaError(f"--association must be tdatrack, fast or official, got {name!r}")
+        raise TdaError(f"--association must be tdatrack, cheap-lk, fast or official, got {name!r}")
 
 
 @dataclass
@@ -140,15 +157,15 @@ class _Flow:
     """Pyramidal LK on a downscaled, brightness-normalised grey frame (night frames are dark:
     a gain keeps LK's eigenvalue test from rejecting every point)."""
 
-    def __init__(self, side: int):
+    def __init__(self, side: int, window: int = 15, levels: int = 3, iters: int = 20, min_eig: float = 1e-4):
         import cv2
 
         self.cv2, self.side = cv2, side
         self.prev = None
         self.scale = 1.0
-        self.lk = dict(winSize=(15, 15), maxLevel=3,
-                       criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03),
-                       minEigThreshold=1e-4)
+        self.lk = dict(winSize=(window, window), maxLevel=levels,
+                       criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, iters, 0.03),
+                       minEigThreshold=min_eig)
 
     def gray(self, image: np.ndarray) -> np.ndarray:
         cv2 = self.cv2
@@ -163,9 +180,11 @@ class _Flow:
             g = cv2.convertScaleAbs(g, alpha=min(8.0, 90.0 / max(m, 1.0)))
         return g
 
-    def track(self, prev: np.ndarray, cur: np.ndarray, pts: np.ndarray, check: bool = True):
-        """Points (K, 2) in full-resolution pixels → new points and a validity mask
-        (forward–backward error ≤ 1 px when ``check``; RANSAC users can skip that second pass)."""
+    def track(self, prev: np.ndarray, cur: np.ndarray, pts: np.ndarray, check=True):
+        """Points (K, 2) in full-resolution pixels → new points and a validity mask.
+
+        ``check``: True, False or a (K,) mask of the points to verify by the forward–backward
+        test (error ≤ 1 px); the others keep LK's own status (RANSAC or a consensus judges them)."""
         if len(pts) == 0:
             return pts, np.zeros(0, bool)
         cv2, s = self.cv2, self.scale
@@ -174,9 +193,11 @@ class _Flow:
         h, w = cur.shape
         q = p1.reshape(-1, 2)
         ok = (st1.ravel() == 1) & (q[:, 0] >= 0) & (q[:, 1] >= 0) & (q[:, 0] < w) & (q[:, 1] < h)
-        if check:
-            p0b, st2, _ = cv2.calcOpticalFlowPyrLK(cur, prev, p1, None, **self.lk)
-            ok &= (st2.ravel() == 1) & (np.linalg.norm((p0b - p0).reshape(-1, 2), axis=1) < 1.0)
+        sel = np.ones(len(pts), bool) if check is True else np.zeros(len(pts), bool) if check is False else check
+        sel = sel & ok
+        if sel.any():
+            p0b, st2, _ = cv2.calcOpticalFlowPyrLK(cur, prev, p1[sel], None, **self.lk)
+            ok[sel] = (st2.ravel() == 1) & (np.linalg.norm((p0b - p0[sel]).reshape(-1, 2), axis=1) < 1.0)
         return q / s, ok
 
 
@@ -204,7 +225,7 @@ class Associator:
         self.pvalid = np.zeros((0, self.npts), bool)
         u = (np.arange(g) + 0.5) / g * 0.7 + 0.15  # interior grid: 15 %..85 % of the box
         self._grid = np.stack(np.meshgrid(u, u), -1).reshape(-1, 2)
-        self.flow = _Flow(c.flow_side) if (c.use_points or c.camera_motion) else None
+        self.flow = _Flow(c.flow_side, c.lk_window, c.lk_levels, c.lk_iters, c.lk_min_eig) if (c.use_points or c.camera_motion) else None
         self._prev_gray = None
         self._last_M = None  # the previous frame's camera transform
         self._pred = None  # predicted boxes, cached while a frame is matched
@@ -279,27 +300,45 @@ class Associator:
         m = self.mean
         return np.stack([m[:, 0] - m[:, 2] / 2, m[:, 1] - m[:, 3] / 2, m[:, 2], m[:, 3]], 1)
 
-    def _camera(self, gray, tracks_xywh) -> np.ndarray | None:
-        """Similarity transform prev → cur from background points (outside the tracks)."""
-        cv2 = self.flow.cv2
-        s = self.flow.scale
-        h, w = gray.shape
-        gx, gy = np.meshgrid(np.linspace(0.04, 0.96, 12) * w, np.linspace(0.06, 0.94, 8) * h)
-        pts = np.stack([gx.ravel(), gy.ravel()], 1) / s
+    def _background_points(self, shape, tracks_xywh) -> np.ndarray:
+        """A grid over the frame (full-resolution pixels), minus the points inside a track."""
+        h, w = shape
+        nx, ny = self.cfg.camera_grid
+        gx, gy = np.meshgrid(np.linspace(0.04, 0.96, nx) * w, np.linspace(0.06, 0.94, ny) * h)
+        pts = np.stack([gx.ravel(), gy.ravel()], 1) / self.flow.scale
         if len(tracks_xywh):
             b = tracks_xywh
             inside = ((pts[:, None, 0] >= b[None, :, 0]) & (pts[:, None, 0] <= b[None, :, 0] + b[None, :, 2])
                       & (pts[:, None, 1] >= b[None, :, 1]) & (pts[:, None, 1] <= b[None, :, 1] + b[None, :, 3]))
             pts = pts[~inside.any(1)]
-        if len(pts) < 8:
-            return None
-        q, ok = self.flow.track(self._prev_gray, gray, pts)
+        return pts
+
+    def _fit_camera(self, pts, q, ok) -> np.ndarray | None:
+        """Similarity transform prev → cur (RANSAC) from the background points' flow."""
         if ok.sum() < 8:
             return None
-        M, inl = cv2.estimateAffinePartial2D(pts[ok], q[ok], method=cv2.RANSAC, ransacReprojThreshold=2.0 / s)
+        s = self.flow.scale
+        M, inl = self.flow.cv2.estimateAffinePartial2D(pts[ok], q[ok], method=self.flow.cv2.RANSAC,
+                                                       ransacReprojThreshold=2.0 / s)
         if M is None or inl is None or inl.sum() < max(8, 0.4 * ok.sum()):
             return None
         return M
+
+    def _consensus(self, old: np.ndarray, new: np.ndarray, valid: np.ndarray) -> np.ndarray:
+        """Without the forward-backward check: a track's point is kept when its motion agrees
+        with the median motion of the track's points (a rigid object moves as one)."""
+        if not valid.any():
+            return valid
+        d = new - old  # (N, P, 2)
+        k = valid.sum(1)  # valid points per track; the median over those (NaNs sort last)
+        srt = np.sort(np.where(valid[..., None], d, np.nan), axis=1)
+        lo = np.maximum((k - 1) // 2, 0)[:, None, None]
+        hi = np.maximum(k // 2, 0)[:, None, None]
+        med = 0.5 * (np.take_along_axis(srt, np.broadcast_to(lo, (len(k), 1, 2)), 1)
+                     + np.take_along_axis(srt, np.broadcast_to(hi, (len(k), 1, 2)), 1))
+        size = np.sqrt(np.maximum(self._pred[:, 2] * self._pred[:, 3], 1.0))[:, None]
+        err = np.sqrt(((d - med) ** 2).sum(2))
+        return valid & (err <= np.maximum(1.5, 0.1 * size))
 
     def _apply_camera(self, M: np.ndarray, M_prev: np.ndarray) -> None:
         """Move the tracks by the change of camera motion, M(p) - M_prev(p).
@@ -341,18 +380,23 @@ class Associator:
         sim[n < 3] = np.nan  # too few points: IoU alone
         return sim
 
-    def _cost(self, rows, det_xywh, det_scores, fuse) -> np.ndarray:
-        if not len(rows) or not len(det_xywh):
-            return np.zeros((len(rows), len(det_xywh)))
-        pred = self._pred_xywh()[rows]
-        sim = _iou_xywh(pred, det_xywh)
-        pt = self._point_sim(det_xywh, rows)
+    def _similarity(self, det_xywh: np.ndarray) -> np.ndarray:
+        """(tracks, dets) similarity of the frame: IoU with the prediction, mixed with the point
+        cue where a track has enough live points. Computed once; each stage reads a block."""
+        if not len(self.ids) or not len(det_xywh):
+            return np.zeros((len(self.ids), len(det_xywh)))
+        sim = _iou_xywh(self._pred, det_xywh)
+        pt = self._point_sim(det_xywh, np.arange(len(self.ids)))
         if pt is not None:
             w = self.cfg.point_weight
             sim = np.where(np.isnan(pt), sim, (1 - w) * sim + w * np.nan_to_num(pt))
+        return sim
+
+    def _cost(self, sim, rows, cols, det_scores, fuse) -> np.ndarray:
+        block = sim[np.ix_(rows, cols)]
         if fuse and self.cfg.fuse_score:
-            sim = sim * det_scores[None]
-        return 1.0 - sim
+            block = block * det_scores[cols][None]
+        return 1.0 - block
 
     # ---------------------------------------------------------------- main step
 
@@ -366,30 +410,43 @@ class Associator:
 
         gray = self.flow.gray(image) if (self.flow is not None and image is not None) else None
         have_flow = gray is not None and self._prev_gray is not None and self._prev_gray.shape == gray.shape
-        # 1. camera motion, then the Kalman prediction
+        # 1. one LK pass (one pyramid build per frame pair) carries the background points of
+        # the camera estimate and every track's points
         C = self.camera[-1] if self.camera else np.eye(3)
-        if have_flow and c.camera_motion:
-            M = self._camera(gray, self._pred_xywh())
-            if M is None:  # no estimate: assume the camera keeps its motion
-                M = self._last_M
-            if M is not None:
-                self._apply_camera(M, self._last_M if self._last_M is not None else M)
-                self._last_M = M
-                C = np.vstack([M, [0, 0, 1]]) @ C
+        flat = live = None
+        if have_flow:
+            bg = (self._background_points(gray.shape, self._pred_xywh()) if c.camera_motion
+                  else np.zeros((0, 2)))
+            if self.npts and len(self.ids):
+                live = self.pvalid.reshape(-1)
+                flat = self.pts.reshape(-1, 2)
+            nb = len(bg)
+            pts = bg if flat is None else np.concatenate([bg, flat[live]])
+            check = np.arange(len(pts)) >= nb if c.fb_check else np.zeros(len(pts), bool)
+            check[:nb] = c.camera_fb_check
+            q, ok = self.flow.track(self._prev_gray, gray, pts, check=check)
+            if c.camera_motion:
+                M = self._fit_camera(bg, q[:nb], ok[:nb])
+                if M is None:  # no estimate: assume the camera keeps its motion
+                    M = self._last_M
+                if M is not None:
+                    self._apply_camera(M, self._last_M if self._last_M is not None else M)
+                    self._last_M = M
+                    C = np.vstack([M, [0, 0, 1]]) @ C
         self.camera.append(C)
+        # 2. the Kalman prediction, then each track's points at this frame
         self._predict()
         self.since += 1
         self._pred = self._pred_xywh()  # fixed until the updates below
-        # 2. carry each track's points to this frame
-        if have_flow and self.npts and len(self.ids):
-            live = self.pvalid.reshape(-1)
-            flat = self.pts.reshape(-1, 2)
-            q, ok = self.flow.track(self._prev_gray, gray, flat[live])
+        if flat is not None:
             new = flat.copy()
-            new[live] = q
+            new[live] = q[nb:]
             valid = np.zeros_like(live)
-            valid[live] = ok
-            self.pts, self.pvalid = new.reshape(self.pts.shape), valid.reshape(self.pvalid.shape)
+            valid[live] = ok[nb:]
+            new, valid = new.reshape(self.pts.shape), valid.reshape(self.pvalid.shape)
+            if not c.fb_check:
+                valid = self._consensus(self.pts, new, valid)
+            self.pts, self.pvalid = new, valid
         elif self.npts and not have_flow:
             self.pvalid[:] = False
 
@@ -399,27 +456,26 @@ class Associator:
         tentative = np.flatnonzero(self.state == TENTATIVE)
         matched_rows, matched_dets = [], []
 
+        sim = self._similarity(det_xywh)
         # stage 1: confirmed (tracked + lost) tracks x high detections
-        m1, un_r, un_h = linear_assignment(self._cost(confirmed, det_xywh[high], scores[high], True),
-                                           c.match_thresh)
+        m1, un_r, un_h = linear_assignment(self._cost(sim, confirmed, high, scores, True), c.match_thresh)
         matched_rows += [confirmed[m1[:, 0]]]
         matched_dets += [high[m1[:, 1]]]
         # stage 2: the still tracked ones x low detections (no score fusion: all are low)
         rest = confirmed[un_r]
         rest = rest[self.state[rest] == TRACKED]
-        m2, _, un_l = linear_assignment(self._cost(rest, det_xywh[low], scores[low], False), c.low_match_thresh)
+        m2, _, un_l = linear_assignment(self._cost(sim, rest, low, scores, False), c.low_match_thresh)
         matched_rows += [rest[m2[:, 0]]]
         matched_dets += [low[m2[:, 1]]]
         # stage 3: tentative tracks x leftover high detections (then x leftover low ones)
         left = high[un_h]
-        m3, un_t, un_left = linear_assignment(self._cost(tentative, det_xywh[left], scores[left], True),
+        m3, un_t, un_left = linear_assignment(self._cost(sim, tentative, left, scores, True),
                                               c.unconfirmed_match_thresh)
         matched_rows += [tentative[m3[:, 0]]]
         matched_dets += [left[m3[:, 1]]]
         if c.tentative_low and len(un_t):
             t_rest, low_left = tentative[un_t], low[un_l]
-            m4, _, _ = linear_assignment(self._cost(t_rest, det_xywh[low_left], scores[low_left], False),
-                                         c.low_match_thresh)
+            m4, _, _ = linear_assignment(self._cost(sim, t_rest, low_left, scores, False), c.low_match_thresh)
             matched_rows += [t_rest[m4[:, 0]]]
             matched_dets += [low_left[m4[:, 1]]]
 
