@@ -157,3 +157,36 @@ def test_flow_check_mask_limits_the_backward_pass():
     assert ok_all.all() and ok_none.all()
     np.testing.assert_allclose(q_all - pts, [[3, 2]] * 3, atol=0.2)
     np.testing.assert_array_equal(q_all, q_none)  # the forward pass is the same either way
+
+
+def test_block_kalman_equals_the_full_filter():
+    """The per-coordinate 2x2 covariance blocks give the textbook 8x8 constant-velocity filter."""
+    c = AssociationConfig()
+    a = Associator(c)
+    rng = np.random.default_rng(4)
+    z0 = np.array([[50.0, 40.0, 20.0, 30.0]])
+    a.mean = np.concatenate([z0, np.zeros((1, 4))], 1)
+    a.cov = Associator._init_cov(z0, c)
+    a.since = np.zeros(1, int)
+    x, P = a.mean[0].copy(), np.diag(np.concatenate([(2 * c.std_pos * z0[0, [2, 3, 2, 3]]) ** 2,
+                                                      (10 * c.std_vel * z0[0, [2, 3, 2, 3]]) ** 2]))
+    F = np.eye(8)
+    F[:4, 4:] = np.eye(4)
+    H = np.eye(4, 8)
+    for t in range(6):
+        a._predict()
+        x = F @ x
+        wh = np.maximum(x[[2, 3, 2, 3]], 1.0)
+        P = F @ P @ F.T + np.diag(np.concatenate([(c.std_pos * wh) ** 2, (c.std_vel * wh) ** 2]))
+        z = x[:4] + rng.normal(0, 2, 4)
+        score = 0.3 + 0.1 * t
+        a._update(np.array([0]), z[None], np.array([score]))
+        R = np.diag((c.std_pos * z[[2, 3, 2, 3]]) ** 2 * (1.5 - score))
+        K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+        x = x + K @ (z - H @ x)
+        P = P - K @ H @ P
+        np.testing.assert_allclose(a.mean[0], x, rtol=1e-10, atol=1e-10)
+        full = np.zeros((8, 8))
+        for i in range(4):
+            full[i, i], full[i, i + 4], full[i + 4, i], full[i + 4, i + 4] = a.cov[0, i, [0, 1, 1, 2]]
+        np.testing.assert_allclose(full, P, rtol=1e-10, atol=1e-10)

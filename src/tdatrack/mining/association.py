@@ -212,7 +212,7 @@ class Associator:
         self.frame = -1
         self.next_id = 1
         self.mean = np.zeros((0, 8))
-        self.cov = np.zeros((0, 8, 8))
+        self.cov = np.zeros((0, 4, 3))  # per coordinate: (pp, pv, vv)
         self.last = np.zeros((0, 4))  # last matched detection box (what the official recipe reads)
         self.ids = np.zeros(0, int)
         self.state = np.zeros(0, int)
@@ -240,26 +240,26 @@ class Associator:
 
     # ---------------------------------------------------------------- Kalman filter (batched)
 
-    def _q(self, box_wh: np.ndarray) -> np.ndarray:
+    # F = [[I, I], [0, I]], H = [I, 0], and Q, R and the initial covariance are diagonal, so
+    # the covariance never couples coordinates: it is kept as four 2x2 blocks (position,
+    # velocity) per track, ``cov[:, i] = (pp, pv, vv)`` of coordinate i — the same filter as
+    # the full 8x8 one, in a few array operations.
+
+    def _q(self, box_wh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         c = self.cfg
-        w, h = box_wh[:, 0], box_wh[:, 1]
-        std = np.stack([c.std_pos * w, c.std_pos * h, c.std_pos * w, c.std_pos * h,
-                        c.std_vel * w, c.std_vel * h, c.std_vel * w, c.std_vel * h], 1)
-        return std ** 2
+        wh = np.concatenate([box_wh, box_wh], 1)  # (w, h, w, h) for (cx, cy, w, h)
+        return (c.std_pos * wh) ** 2, (c.std_vel * wh) ** 2
 
     def _predict(self) -> None:
         if not len(self.mean):
             return
         m, P = self.mean, self.cov
         m[:, :4] += m[:, 4:]
-        A, B, C, D = P[:, :4, :4], P[:, :4, 4:], P[:, 4:, :4], P[:, 4:, 4:]
-        top_left = A + B + C + D  # F P F^T for F = [[I, I], [0, I]]
-        top_right = B + D
-        P[:, :4, :4] = top_left
-        P[:, :4, 4:] = top_right
-        P[:, 4:, :4] = top_right.transpose(0, 2, 1)
-        q = self._q(np.maximum(m[:, 2:4], 1.0))
-        P[:, np.arange(8), np.arange(8)] += q
+        qp, qv = self._q(np.maximum(m[:, 2:4], 1.0))
+        pp, pv, vv = P[..., 0], P[..., 1], P[..., 2]
+        P[..., 0] = pp + 2 * pv + vv + qp
+        P[..., 1] = pv + vv
+        P[..., 2] = vv + qv
         # a lost track's size velocity is not trusted: it would shrink or blow up the box
         lost = self.since > 0
         m[lost, 6:] *= 0.5
@@ -268,26 +268,20 @@ class Associator:
     def _update(self, idx: np.ndarray, z_cxcywh: np.ndarray, score: np.ndarray) -> None:
         c = self.cfg
         m, P = self.mean[idx], self.cov[idx]
-        w, h = z_cxcywh[:, 2], z_cxcywh[:, 3]
-        std = np.stack([c.std_pos * w, c.std_pos * h, c.std_pos * w, c.std_pos * h], 1)
-        r = std ** 2 * (1.5 - np.clip(score, 0, 1))[:, None]  # low score → noisier measurement
-        S = P[:, :4, :4].copy()
-        S[:, np.arange(4), np.arange(4)] += r
-        Kt = np.linalg.solve(S, P[:, :4, :])  # K^T = S^-1 H P
-        K = Kt.transpose(0, 2, 1)
+        wh = np.concatenate([z_cxcywh[:, 2:4], z_cxcywh[:, 2:4]], 1)
+        r = (c.std_pos * wh) ** 2 * (1.5 - np.clip(score, 0, 1))[:, None]  # low score → noisier
+        pp, pv, vv = P[..., 0], P[..., 1], P[..., 2]
+        kp, kv = pp / (pp + r), pv / (pp + r)
         innov = z_cxcywh - m[:, :4]
-        m = m + np.einsum("nij,nj->ni", K, innov)
-        P = P - K @ P[:, :4, :]
+        m[:, :4] += kp * innov
+        m[:, 4:] += kv * innov
+        P = np.stack([(1 - kp) * pp, (1 - kp) * pv, vv - kv * pv], -1)
         self.mean[idx], self.cov[idx] = m, P
 
     @staticmethod
     def _init_cov(z: np.ndarray, c: AssociationConfig) -> np.ndarray:
-        w, h = z[:, 2], z[:, 3]
-        std = np.stack([2 * c.std_pos * w, 2 * c.std_pos * h, 2 * c.std_pos * w, 2 * c.std_pos * h,
-                        10 * c.std_vel * w, 10 * c.std_vel * h, 10 * c.std_vel * w, 10 * c.std_vel * h], 1)
-        P = np.zeros((len(z), 8, 8))
-        P[:, np.arange(8), np.arange(8)] = std ** 2
-        return P
+        wh = np.concatenate([z[:, 2:4], z[:, 2:4]], 1)
+        return np.stack([(2 * c.std_pos * wh) ** 2, np.zeros_like(wh), (10 * c.std_vel * wh) ** 2], -1)
 
     # ---------------------------------------------------------------- geometry
 
@@ -493,13 +487,14 @@ class Associator:
             self.state[rows[promote]] = TRACKED
             self.state[rows[self.state[rows] == LOST]] = TRACKED
             out = self.mean[rows, :4] if c.use_kalman else zc
-            for r, d, b in zip(rows, dix, out):
-                tr = self.tracks[int(self.ids[r])]
+            out_xywh = np.concatenate([out[:, :2] - out[:, 2:] / 2, out[:, 2:]], 1)
+            for i, s_, lab, b in zip(self.ids[rows].tolist(), scores[dix].tolist(),
+                                     np.asarray(labels)[dix].astype(int).tolist(), out_xywh):
+                tr = self.tracks[i]
                 tr.frames.append(t)
-                tr.boxes.append(np.array([b[0] - b[2] / 2, b[1] - b[3] / 2, b[2], b[3]]))
-                tr.scores.append(float(scores[d]))
-                lab = int(labels[d])
-                tr.label_votes[lab] = tr.label_votes.get(lab, 0.0) + float(scores[d])
+                tr.boxes.append(b)
+                tr.scores.append(s_)
+                tr.label_votes[lab] = tr.label_votes.get(lab, 0.0) + s_
             if self.npts:  # fresh points inside the matched boxes
                 self.pts[rows] = z[:, None, :2] + self._grid[None] * z[:, None, 2:]
                 self.pvalid[rows] = gray is not None
