@@ -3,7 +3,9 @@
 # and their night scores (benchmarks/ablation.md):
 #   bash benchmarks/make_tiny_models.sh [WORKDIR]
 # Everything runs on the CPU (2 cores: the day pre-training about 45 min, then each row of the
-# ablation fine-tunes it: Baseline about 7 min, each DA row about 15 min); same seeds, same weights.
+# ablation fine-tunes it: Baseline about 5 min, each DA row about 17 min); same seeds, same weights.
+# No stage uses the low-light augmentation (the presets set data.lowlight: 0.0): the baseline
+# is day-only, as in the paper.
 set -euo pipefail
 W="${1:-.}"
 HERE="$(cd "$(dirname "$0")" && pwd)"
@@ -27,6 +29,11 @@ tdatrack train --config day-tiny out=runs/day-tiny
 # the four rows of Table III, each fine-tuning day-tiny with the same budget (the tda-tiny
 # recipe); Baseline and TDA are baseline-tiny and tda-tiny
 python "$HERE/ablation.py" --train-day data/synth-train/day data/synth-train2/day --mined data/mined/crop511 \
-    --test data/synth-test24 --seeds 123456 --preset tda-tiny --work runs/ablation --peers csrt kcf
+    --test data/synth-test24 --seeds 123456 --preset tda-tiny --work runs/ablation --peers csrt kcf \
+    --md ablation-rows.md
+# a second seed for Baseline and TDA (benchmarks/ablation.md)
+python "$HERE/ablation.py" --train-day data/synth-train/day data/synth-train2/day --mined data/mined/crop511 \
+    --test data/synth-test24 --seeds 123456 7 --preset tda-tiny --rows TDA --work runs/ablation --peers csrt kcf \
+    --md ablation-seeds.md
 cp runs/ablation/TDA-s123456/model.pt tda-tiny.pt
 cp runs/ablation/Baseline-s123456/model.pt baseline-tiny.pt
