@@ -77,7 +77,7 @@ class AssociationConfig:
     def cheap_lk(cls) -> "AssociationConfig":
         """Ours with a cheaper LK pass: frames at 320 px, 9x9 windows, 2 levels, 10 iterations,
         the tracks' points judged by their track's consensus instead of a backward pass
-        (the background points keep it: the camera estimate needs it). ~2.5x faster."""
+        (the background points keep it: the camera estimate needs it). 2.1-2.4x faster."""
         return cls(flow_side=320, lk_window=9, lk_levels=2, lk_iters=10, fb_check=False)
 
     @classmethod
