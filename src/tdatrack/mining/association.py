@@ -147,6 +147,13 @@ def _iou_xywh(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return inter / np.maximum(union, 1e-9)
 
 
+def _in_boxes(pts: np.ndarray, boxes_xywh: np.ndarray) -> np.ndarray:
+    """(..., 2) points x (M, 4) boxes → (..., M): the point lies in the box (edges included)."""
+    x, y = pts[..., 0, None], pts[..., 1, None]
+    b = boxes_xywh
+    return (x >= b[:, 0]) & (x <= b[:, 0] + b[:, 2]) & (y >= b[:, 1]) & (y <= b[:, 1] + b[:, 3])
+
+
 def _to_xywh(xyxy: np.ndarray) -> np.ndarray:
     b = np.asarray(xyxy, np.float64).reshape(-1, 4).copy()
     b[:, 2:] -= b[:, :2]
@@ -161,7 +168,6 @@ class _Flow:
         import cv2
 
         self.cv2, self.side = cv2, side
-        self.prev = None
         self.scale = 1.0
         self.lk = dict(winSize=(window, window), maxLevel=levels,
                        criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, iters, 0.03),
@@ -193,8 +199,7 @@ class _Flow:
         h, w = cur.shape
         q = p1.reshape(-1, 2)
         ok = (st1.ravel() == 1) & (q[:, 0] >= 0) & (q[:, 1] >= 0) & (q[:, 0] < w) & (q[:, 1] < h)
-        sel = np.ones(len(pts), bool) if check is True else np.zeros(len(pts), bool) if check is False else check
-        sel = sel & ok
+        sel = np.broadcast_to(np.asarray(check, bool), ok.shape) & ok
         if sel.any():
             p0b, st2, _ = cv2.calcOpticalFlowPyrLK(cur, prev, p1[sel], None, **self.lk)
             ok[sel] = (st2.ravel() == 1) & (np.linalg.norm((p0b - p0[sel]).reshape(-1, 2), axis=1) < 1.0)
@@ -227,6 +232,7 @@ class Associator:
         self._grid = np.stack(np.meshgrid(u, u), -1).reshape(-1, 2)
         self.flow = _Flow(c.flow_side, c.lk_window, c.lk_levels, c.lk_iters, c.lk_min_eig) if (c.use_points or c.camera_motion) else None
         self._prev_gray = None
+        self._bg_grid = None  # ((downscaled shape, scale), the camera's background grid)
         self._last_M = None  # the previous frame's camera transform
         self._pred = None  # predicted boxes, cached while a frame is matched
         self.tracks: dict[int, RawTrack] = {}  # all tracks ever matched (tentative included)
@@ -296,15 +302,15 @@ class Associator:
 
     def _background_points(self, shape, tracks_xywh) -> np.ndarray:
         """A grid over the frame (full-resolution pixels), minus the points inside a track."""
-        h, w = shape
-        nx, ny = self.cfg.camera_grid
-        gx, gy = np.meshgrid(np.linspace(0.04, 0.96, nx) * w, np.linspace(0.06, 0.94, ny) * h)
-        pts = np.stack([gx.ravel(), gy.ravel()], 1) / self.flow.scale
+        key = (shape, self.flow.scale)
+        if self._bg_grid is None or self._bg_grid[0] != key:
+            h, w = shape
+            nx, ny = self.cfg.camera_grid
+            gx, gy = np.meshgrid(np.linspace(0.04, 0.96, nx) * w, np.linspace(0.06, 0.94, ny) * h)
+            self._bg_grid = key, np.stack([gx.ravel(), gy.ravel()], 1) / self.flow.scale
+        pts = self._bg_grid[1]
         if len(tracks_xywh):
-            b = tracks_xywh
-            inside = ((pts[:, None, 0] >= b[None, :, 0]) & (pts[:, None, 0] <= b[None, :, 0] + b[None, :, 2])
-                      & (pts[:, None, 1] >= b[None, :, 1]) & (pts[:, None, 1] <= b[None, :, 1] + b[None, :, 3]))
-            pts = pts[~inside.any(1)]
+            pts = pts[~_in_boxes(pts, tracks_xywh).any(1)]
         return pts
 
     def _fit_camera(self, pts, q, ok) -> np.ndarray | None:
@@ -327,7 +333,7 @@ class Associator:
         k = valid.sum(1)  # valid points per track; the median over those (NaNs sort last)
         srt = np.sort(np.where(valid[..., None], d, np.nan), axis=1)
         lo = np.maximum((k - 1) // 2, 0)[:, None, None]
-        hi = np.maximum(k // 2, 0)[:, None, None]
+        hi = (k // 2)[:, None, None]
         med = 0.5 * (np.take_along_axis(srt, np.broadcast_to(lo, (len(k), 1, 2)), 1)
                      + np.take_along_axis(srt, np.broadcast_to(hi, (len(k), 1, 2)), 1))
         size = np.sqrt(np.maximum(self._pred[:, 2] * self._pred[:, 3], 1.0))[:, None]
@@ -354,19 +360,15 @@ class Associator:
         self.last[:, :2] += dl - self.last[:, 2:] * (ratio - 1) / 2
         self.last[:, 2:] *= ratio
 
-    def _point_sim(self, det_xywh: np.ndarray, rows: np.ndarray) -> np.ndarray | None:
-        """(rows, dets) fraction of each track's live points inside each detection x area term."""
-        if not self.npts or not len(rows) or not len(det_xywh):
+    def _point_sim(self, det_xywh: np.ndarray) -> np.ndarray | None:
+        """(tracks, dets) fraction of each track's live points inside each detection x area term."""
+        if not self.npts or not len(self.ids) or not len(det_xywh):
             return None
-        p, v = self.pts[rows], self.pvalid[rows]
-        b = det_xywh
-        x, y = p[:, None, :, 0], p[:, None, :, 1]
-        inside = ((x >= b[None, :, None, 0]) & (x <= b[None, :, None, 0] + b[None, :, None, 2])
-                  & (y >= b[None, :, None, 1]) & (y <= b[None, :, None, 1] + b[None, :, None, 3]))
-        inside &= v[:, None, :]
+        b, v = det_xywh, self.pvalid
+        inside = _in_boxes(self.pts, b) & v[..., None]  # (tracks, points, dets)
         n = v.sum(1)
-        frac = inside.sum(2) / np.maximum(n, 1)[:, None]
-        pred = self._pred_xywh()[rows]
+        frac = inside.sum(1) / np.maximum(n, 1)[:, None]
+        pred = self._pred_xywh()
         a_t = np.maximum(pred[:, 2] * pred[:, 3], 1e-6)[:, None]
         a_d = np.maximum(b[:, 2] * b[:, 3], 1e-6)[None]
         area = np.sqrt(np.minimum(a_t, a_d) / np.maximum(a_t, a_d))
@@ -380,7 +382,7 @@ class Associator:
         if not len(self.ids) or not len(det_xywh):
             return np.zeros((len(self.ids), len(det_xywh)))
         sim = _iou_xywh(self._pred, det_xywh)
-        pt = self._point_sim(det_xywh, np.arange(len(self.ids)))
+        pt = self._point_sim(det_xywh)
         if pt is not None:
             w = self.cfg.point_weight
             sim = np.where(np.isnan(pt), sim, (1 - w) * sim + w * np.nan_to_num(pt))
@@ -416,8 +418,7 @@ class Associator:
                 flat = self.pts.reshape(-1, 2)
             nb = len(bg)
             pts = bg if flat is None else np.concatenate([bg, flat[live]])
-            check = np.arange(len(pts)) >= nb if c.fb_check else np.zeros(len(pts), bool)
-            check[:nb] = c.camera_fb_check
+            check = np.r_[np.full(nb, c.camera_fb_check), np.full(len(pts) - nb, c.fb_check)]
             q, ok = self.flow.track(self._prev_gray, gray, pts, check=check)
             if c.camera_motion:
                 M = self._fit_camera(bg, q[:nb], ok[:nb])
