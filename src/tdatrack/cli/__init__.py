@@ -19,6 +19,7 @@ VERBS = [
     "track",
     "test",
     "eval",
+    "tune",
     "synth",
     "benchmark",
     "train",
