@@ -14,6 +14,8 @@ mkdir -p "$W" && cd "$W"
 tdatrack synth data/synth-train --sequences 24 --frames 150 --domain both --size 640x360 --seed 100
 tdatrack synth data/synth-train2 --sequences 72 --frames 150 --domain both --size 640x360 --seed 200
 tdatrack synth data/synth-test24 --sequences 24 --frames 150 --domain both --size 640x360 --seed 9100
+# validation scenes for the tracking hyper-parameters (never trained on, never tested on)
+tdatrack synth data/synth-val24 --sequences 24 --frames 150 --domain both --size 640x360 --seed 9300
 # pseudo-labels for the night target: prompt-driven mining. No open-vocabulary detector's
 # weights exist offline and YOLOX-Nano recognises 7 % of the synthetic sprites
 # (benchmarks/mining.md), so the detections are the night GT through the simulated
@@ -35,5 +37,18 @@ python "$HERE/ablation.py" --train-day data/synth-train/day data/synth-train2/da
 python "$HERE/ablation.py" --train-day data/synth-train/day data/synth-train2/day --mined data/mined/crop511 \
     --test data/synth-test24 --seeds 123456 7 --preset tda-tiny --rows TDA --work runs/ablation --peers csrt kcf \
     --md ablation-seeds.md
-cp runs/ablation/TDA-s123456/model.pt tda-tiny.pt
-cp runs/ablation/Baseline-s123456/model.pt baseline-tiny.pt
+# each model's tracking hyper-parameters searched on the night validation scenes (a coarse grid,
+# then a finer one around its corner, in one folder: the best of both ships; the values are
+# recorded in the checkpoint, so `track`, `test` and `demo` use them). lr 0, a box that never
+# changes size, is left out: on these scenes it scores level with lr 0.02, but it cannot follow
+# a change of scale
+for row in TDA Baseline; do
+  ck=runs/ablation/$row-s123456/model.pt
+  tdatrack tune --checkpoint $ck --root data/synth-val24/night --out runs/tune-$row --workers 2 \
+      --space penalty_k=0.06,0.15,0.3 --space lr=0.05,0.15,0.3148 --space window_influence=0.3,0.44,0.55
+  tdatrack tune --checkpoint $ck --root data/synth-val24/night --out runs/tune-$row --workers 2 \
+      --space penalty_k=0.3,0.6 --space lr=0.02,0.05 --space window_influence=0.2,0.3,0.44 \
+      --save runs/tune-$row/tuned.pt
+done
+cp runs/tune-TDA/tuned.pt tda-tiny.pt
+cp runs/tune-Baseline/tuned.pt baseline-tiny.pt
