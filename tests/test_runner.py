@@ -69,3 +69,28 @@ def test_test_bad_input(tmp_path, capsys):
     code = main(["test", "--tracker", "kcf", "--root", str(tmp_path), "--dataset", "bogus", "--out", str(tmp_path)])
     err = capsys.readouterr().err
     assert code == 2 and "bogus" in err
+
+
+def test_a_failing_sequence_stops_a_parallel_run_without_draining_the_queue(tmp_path, capsys):
+    import cv2
+
+    root = tmp_path / "bench"
+    rng = np.random.default_rng(0)
+    names = ["a_broken"] + [f"s{i}" for i in range(8)]
+    for s in names:
+        d = root / "data_seq" / s
+        d.mkdir(parents=True)
+        for i in range(40):
+            cv2.imwrite(str(d / f"{i + 1:06d}.jpg"), rng.integers(0, 30, (80, 100, 3), dtype=np.uint8))
+        (root / "anno").mkdir(exist_ok=True)
+        (root / "anno" / f"{s}.txt").write_text("30,20,15,12\n" * 40)
+    (root / "data_seq" / "a_broken" / "000002.jpg").write_bytes(b"not a jpeg")
+    cfg = TrackerConfig(model=tiny_config())
+    ck = save_checkpoint(tmp_path / "tiny.pt", random_net(cfg.model).state_dict(), cfg)
+    res = tmp_path / "res"
+    code = main(["test", "--checkpoint", str(ck), "--root", str(root), "--out", str(res), "--workers", "2"])
+    err = capsys.readouterr().err
+    assert code == 2 and "cannot read frame 2 of sequence 'a_broken'" in err and "Traceback" not in err
+    # the run stopped at the failure: the sequences still queued were cancelled, not run first
+    finished = list((res / "tiny").glob("s*.txt"))
+    assert len(finished) < 6

@@ -157,12 +157,16 @@ def run_benchmark(spec: TrackerSpec, sequences: list[Sequence], out: str | Path,
     else:
         threads = max(1, (os.cpu_count() or 1) // workers)
         ctx = get_context("spawn")  # torch and fork do not mix
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
-                                 initargs=(spec, threads)) as pool:
+        pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init, initargs=(spec, threads))
+        try:
             futures = {pool.submit(_worker_run, s, str(out), realtime): s for s in todo}
             for fut in as_completed(futures):
                 results.append(fut.result())  # a failed sequence stops the run; finished files stay
                 bar.update(1)
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)  # not the rest of the queue first
+            raise
+        pool.shutdown()
     bar.close()
     summary_path = out / "speed.json"
     speeds = {}

@@ -310,8 +310,9 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
                 finish(tid)
     elif tasks:
         threads = max(1, (os.cpu_count() or 1) // workers)
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_worker_init,
-                                 initargs=(path, device, threads)) as pool:
+        pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_worker_init,
+                                   initargs=(path, device, threads))
+        try:
             futures = [pool.submit(_worker_task, tid, params_of[tid], seq, str(out / "trials" / tid))
                        for tid, seq in tasks]  # in trial order: trials finish one after another
             for fut in as_completed(futures):
@@ -320,6 +321,10 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
                 left[tid] -= 1
                 if not left[tid]:
                     finish(tid)
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)  # not the whole queue first
+            raise
+        pool.shutdown()
     bar.close()
     # every trial of the folder competes: a coarse grid then a finer one rank together
     ranked = sorted(done.values(), key=lambda t: (-t.score(metric), t.id))
