@@ -21,6 +21,7 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, help="work folder: trials.csv and one result folder per trial")
     p.add_argument("--trials", type=int, default=None, help="random draws (needed when a dimension is a range)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random draws (default 0)")
+    # tdatrack.evaluation.tune.METRICS, spelled out: importing it (numpy) would slow every `--help`
     p.add_argument("--metric", default="success", choices=["success", "precision", "norm_precision"],
                    help="what to maximise (default: success)")
     p.add_argument("--protocol", default="tda", choices=["tda", "pysot", "got10k"], help="metric conventions")

@@ -12,6 +12,7 @@ import json
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
@@ -99,6 +100,21 @@ def run_sequence(tracker, seq: Sequence, out: Path) -> dict:
     return {"name": seq.name, "frames": len(seq), "fps": float(fps)}
 
 
+@contextmanager
+def worker_pool(workers: int, initializer, *initargs):
+    """A pool of ``workers`` spawned processes, each set up by ``initializer(*initargs, threads)``
+    with its share of the cores. On an error the queued work is cancelled, not run first."""
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"),  # torch and fork do not mix
+                               initializer=initializer, initargs=(*initargs, threads))
+    try:
+        yield pool
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+
+
 _WORKER_TRACKER = None
 
 
@@ -155,18 +171,11 @@ def run_benchmark(spec: TrackerSpec, sequences: list[Sequence], out: str | Path,
             results.append(_run_one(tracker, seq, out, realtime))
             bar.update(1)
     else:
-        threads = max(1, (os.cpu_count() or 1) // workers)
-        ctx = get_context("spawn")  # torch and fork do not mix
-        pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init, initargs=(spec, threads))
-        try:
+        with worker_pool(workers, _worker_init, spec) as pool:
             futures = {pool.submit(_worker_run, s, str(out), realtime): s for s in todo}
             for fut in as_completed(futures):
                 results.append(fut.result())  # a failed sequence stops the run; finished files stay
                 bar.update(1)
-        except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)  # not the rest of the queue first
-            raise
-        pool.shutdown()
     bar.close()
     summary_path = out / "speed.json"
     speeds = {}

@@ -5,10 +5,11 @@ The official values were tuned for the full network; a different network (a tiny
 or one fine-tuned at night) keeps its best scale and window settings elsewhere. Tune on
 sequences the final test never sees, or the test figure is optimistic.
 
-Each trial is one ``tdatrack test`` run with ``--set`` overrides, kept in
-``OUT/trials/<id>/`` (resumable per sequence); ``OUT/trials.csv`` gets one row per
-finished trial and is rewritten atomically, so a rerun with the same space skips what
-is done. Trial 0 is always the checkpoint's own values: the gain is measured, not assumed.
+Each trial tracks every sequence with one set of values (what ``tdatrack test --set`` would
+run), its result files kept in ``OUT/trials/<id>/`` (resumable per sequence);
+``OUT/trials.csv`` gets one row per finished trial and is rewritten atomically, so a rerun
+skips what is done. Trial 0 is always the checkpoint's own values: the gain is measured,
+not assumed.
 """
 
 from __future__ import annotations
@@ -237,9 +238,7 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
 
     One tracker per process for the whole search (a trial only swaps its config), and with
     ``workers`` > 1 one pool fed every (trial, sequence) pair, so no core idles between trials."""
-    import os
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from multiprocessing import get_context
+    from concurrent.futures import as_completed
 
     from tqdm import tqdm
 
@@ -248,7 +247,7 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
     from ..models.zoo import resolve_checkpoint
     from ..tracking.tracker import resolve_device
     from .metrics import check_protocol, evaluate_tracker
-    from .runner import is_finished
+    from .runner import is_finished, worker_pool
 
     if metric not in METRICS:
         raise TdaError(f"--metric must be one of {', '.join(METRICS)}, got {metric!r}")
@@ -261,8 +260,8 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
     # a trial is a whole set of tunable values (the unsearched ones the checkpoint's), so searches
     # over different keys in one folder recognise the configurations they share
     reference = {k: float(getattr(own, k)) for k in TUNABLE}
-    todo = [reference] + [{**reference, **p} for p in candidates(space, trials, seed)]
-    todo = list({trial_id(p): p for p in todo}.values())
+    params_of = {trial_id(p): p for p in [reference] + [{**reference, **p} for p in candidates(space, trials, seed)]}
+    index = {tid: k for k, tid in enumerate(params_of)}
 
     out = Path(out)
     _check_folder(out, path, sequences, protocol)
@@ -272,8 +271,6 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
     gts = [s.gt for s in sequences]
     absent = [getattr(s, "absent", None) for s in sequences]
     cache: dict = {}
-    index = {trial_id(p): k for k, p in enumerate(todo)}
-    params_of = {trial_id(p): p for p in todo}
     pending = {tid: [s for s in sequences if not is_finished(out / "trials" / tid, s)]
                for tid in params_of if tid not in done}
     for tid in pending:
@@ -287,7 +284,7 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
         trial = Trial(tid, params, r.success(), r.precision(), r.norm_precision(), _mean_fps(folder, names))
         label = ", ".join(f"{d.name}={params[d.name]:g}" for d in space)
         own_tag = " (the checkpoint's own values)" if index[tid] == 0 else ""
-        log(f"trial {index[tid] + 1}/{len(todo)}{own_tag}: {label}: success {trial.success:.3f}  "
+        log(f"trial {index[tid] + 1}/{len(params_of)}{own_tag}: {label}: success {trial.success:.3f}  "
             f"precision {trial.precision:.3f}  norm. precision {trial.norm_precision:.3f}")
         done[tid] = trial
         _write_csv(csv_path, list(done.values()))
@@ -297,6 +294,13 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
         finish(tid)  # every sequence finished by an interrupted run: only its score is missing
     left = {tid: len(seqs) for tid, seqs in pending.items() if seqs}
     bar = tqdm(total=len(tasks), unit="seq", desc="tune", disable=None if progress else True)
+
+    def completed(tid: str) -> None:
+        bar.update(1)
+        left[tid] -= 1
+        if not left[tid]:
+            finish(tid)
+
     if tasks and (workers <= 1 or len(tasks) == 1):
         from ..tracking.tracker import Tracker
 
@@ -304,27 +308,13 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
         base = tracker.config
         for tid, seq in tasks:
             _track(tracker, base, params_of[tid], seq, out / "trials" / tid)
-            bar.update(1)
-            left[tid] -= 1
-            if not left[tid]:
-                finish(tid)
+            completed(tid)
     elif tasks:
-        threads = max(1, (os.cpu_count() or 1) // workers)
-        pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_worker_init,
-                                   initargs=(path, device, threads))
-        try:
+        with worker_pool(workers, _worker_init, path, device) as pool:
             futures = [pool.submit(_worker_task, tid, params_of[tid], seq, str(out / "trials" / tid))
                        for tid, seq in tasks]  # in trial order: trials finish one after another
             for fut in as_completed(futures):
-                tid = fut.result()  # a failed sequence stops the search; finished trials stay
-                bar.update(1)
-                left[tid] -= 1
-                if not left[tid]:
-                    finish(tid)
-        except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)  # not the whole queue first
-            raise
-        pool.shutdown()
+                completed(fut.result())  # a failed sequence stops the search; finished trials stay
     bar.close()
     # every trial of the folder competes: a coarse grid then a finer one rank together
     ranked = sorted(done.values(), key=lambda t: (-t.score(metric), t.id))
@@ -347,7 +337,7 @@ def changed(params: dict[str, float], reference: dict[str, float]) -> dict[str, 
 
 
 def format_trials(result: TuneResult, top: int = 10) -> str:
-    keys = [k for k in TUNABLE if len({t.params.get(k) for t in result.trials}) > 1] or ["lr"]
+    keys = [k for k in TUNABLE if len({t.params.get(k) for t in result.trials}) > 1]  # what varies
     head = ["trial"] + keys + ["success", "prec@20", "norm.p"]
     rows = []
     for t in result.trials[:top]:

@@ -368,7 +368,7 @@ class Associator:
         inside = _in_boxes(self.pts, b) & v[..., None]  # (tracks, points, dets)
         n = v.sum(1)
         frac = inside.sum(1) / np.maximum(n, 1)[:, None]
-        pred = self._pred_xywh()
+        pred = self._pred  # the frame's prediction, computed once before matching
         a_t = np.maximum(pred[:, 2] * pred[:, 3], 1e-6)[:, None]
         a_d = np.maximum(b[:, 2] * b[:, 3], 1e-6)[None]
         area = np.sqrt(np.minimum(a_t, a_d) / np.maximum(a_t, a_d))
