@@ -33,9 +33,9 @@ tdatrack train --config day-tiny out=runs/day-tiny
 python "$HERE/ablation.py" --train-day data/synth-train/day data/synth-train2/day --mined data/mined/crop511 \
     --test data/synth-test24 --seeds 123456 --preset tda-tiny --work runs/ablation --peers csrt kcf \
     --md ablation-rows.md
-# a second seed for Baseline and TDA (benchmarks/ablation.md)
+# a second seed for every row (benchmarks/ablation.md; the seed-123456 rows are reused)
 python "$HERE/ablation.py" --train-day data/synth-train/day data/synth-train2/day --mined data/mined/crop511 \
-    --test data/synth-test24 --seeds 123456 7 --preset tda-tiny --rows TDA --work runs/ablation --peers csrt kcf \
+    --test data/synth-test24 --seeds 123456 7 --preset tda-tiny --work runs/ablation --peers csrt kcf \
     --md ablation-seeds.md
 # each model's tracking hyper-parameters searched on the night validation scenes (a coarse grid,
 # then a finer one around its corner, in one folder: the best of both ships; the values are
