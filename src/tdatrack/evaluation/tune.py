@@ -175,28 +175,18 @@ def _write_csv(path: Path, trials: list[Trial]) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
-_WORKER: dict = {}
-
-
-def _worker_init(path: str, device: str | None, threads: int) -> None:
-    import torch
-
-    from ..tracking.tracker import Tracker
-
-    torch.set_num_threads(threads)
-    _WORKER["tracker"] = Tracker.from_checkpoint(path, device=device)
-    _WORKER["base"] = _WORKER["tracker"].config
-
-
-def _track(tracker, base: TrackConfig, params: dict, seq, out: Path) -> None:
+def _track(tracker, params: dict, seq, out: Path) -> None:
     from .runner import run_sequence
 
-    tracker.config = dataclasses.replace(base, **params)  # the tracker reads it every frame
+    # params holds every tunable value, so the previous trial's leave no trace
+    tracker.config = dataclasses.replace(tracker.config, **params)  # the tracker reads it every frame
     run_sequence(tracker, seq, out)
 
 
 def _worker_task(tid: str, params: dict, seq, out: str) -> str:
-    _track(_WORKER["tracker"], _WORKER["base"], params, seq, Path(out))
+    from . import runner
+
+    _track(runner._WORKER_TRACKER, params, seq, Path(out))  # built by runner._worker_init
     return tid
 
 
@@ -247,7 +237,7 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
     from ..models.zoo import resolve_checkpoint
     from ..tracking.tracker import resolve_device
     from .metrics import check_protocol, evaluate_tracker
-    from .runner import is_finished, worker_pool
+    from .runner import TrackerSpec, _worker_init, is_finished, worker_pool
 
     if metric not in METRICS:
         raise TdaError(f"--metric must be one of {', '.join(METRICS)}, got {metric!r}")
@@ -301,16 +291,14 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
         if not left[tid]:
             finish(tid)
 
+    spec = TrackerSpec("checkpoint", path, device=device)
     if tasks and (workers <= 1 or len(tasks) == 1):
-        from ..tracking.tracker import Tracker
-
-        tracker = Tracker.from_checkpoint(path, device=device)
-        base = tracker.config
+        tracker = spec.build()
         for tid, seq in tasks:
-            _track(tracker, base, params_of[tid], seq, out / "trials" / tid)
+            _track(tracker, params_of[tid], seq, out / "trials" / tid)
             completed(tid)
     elif tasks:
-        with worker_pool(workers, _worker_init, path, device) as pool:
+        with worker_pool(workers, _worker_init, spec) as pool:
             futures = [pool.submit(_worker_task, tid, params_of[tid], seq, str(out / "trials" / tid))
                        for tid, seq in tasks]  # in trial order: trials finish one after another
             for fut in as_completed(futures):
