@@ -25,6 +25,19 @@ def test_round_trip_keeps_weights_and_config(tmp_path, suffix):
     assert trk.config.lr == 0.5 and trk.config.penalty_k == 0.07
 
 
+@pytest.mark.parametrize("value, expected", [(None, None), (0, 0.0), (0.25, 0.25), ("abc", "expected a number"),
+                                             (True, "expected a number")])
+def test_optional_number_config_values_are_checked(value, expected):
+    from tdatrack.config import from_dict
+
+    if isinstance(expected, str):
+        with pytest.raises(TdaError, match=f"c.track.ratio_lr: {expected}"):
+            from_dict(TrackerConfig, {"track": {"ratio_lr": value}}, "c")
+    else:
+        got = from_dict(TrackerConfig, {"track": {"ratio_lr": value}}, "c").track.ratio_lr
+        assert got == expected and (got is None or isinstance(got, float))
+
+
 def test_checkpoints_load_without_unpickling_code(tmp_path):
     class Evil:
         def __reduce__(self):

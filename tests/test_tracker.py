@@ -120,6 +120,30 @@ def test_scale_penalty_prefers_the_unchanged_size():
     assert trk.last["best"] != 0
 
 
+@pytest.mark.parametrize("ratio_lr, expected", [
+    (None, (60.0, 30.0)),  # official: width and height blended linearly at rate 0.5
+    (0.0, (math.sqrt(1800), math.sqrt(1800))),  # the area of that blend, the initial aspect ratio
+    (0.5, (math.sqrt(1800 * 2 ** 0.5), math.sqrt(1800 / 2 ** 0.5))),  # ratio 1 -> 4 ** (0.5 * 0.5)
+    (1.0, (60.0, 30.0)),  # ratio 1 -> 4 ** 0.5 = 2: here the same box as the linear blend
+])
+def test_ratio_lr_moves_the_aspect_ratio_at_its_own_rate(ratio_lr, expected):
+    trk = _tracker(window_influence=0.0, penalty_k=0.0, lr=1.0, ratio_lr=ratio_lr)
+    s, k = trk.geometry.score_size, trk.geometry.scale
+    trk.center, trk.size = np.array([100.0, 100.0]), np.array([40.0, 40.0])
+    cls = np.zeros((2, s, s))  # foreground 0.5 and soft centre 0.5: score 0.5, so the rate is 0.5
+    cen = np.zeros(s * s)
+    loc = np.empty((4, s, s))
+    loc[0], loc[1] = np.tanh(40 / k), np.tanh(40 / k)  # predicts an 80 x 20 box everywhere
+    loc[2], loc[3] = np.tanh(10 / k), np.tanh(10 / k)
+    box, _ = trk._postprocess(cls, cen, loc, 1.0, (400, 400, 3))
+    assert box[2:] == pytest.approx(expected, rel=1e-4)
+
+
+def test_ratio_lr_outside_0_1_is_an_error():
+    with pytest.raises(TdaError, match="ratio_lr"):
+        TrackConfig(ratio_lr=1.5)
+
+
 def test_legacy_score_mixes_the_raw_logit_and_keeps_10px():
     trk = _tracker("legacy", min_size=10.0, window_influence=0.0)
     s = trk.geometry.score_size

@@ -151,3 +151,32 @@ def test_tune_bad_input(tmp_path, capsys):
                  "--space", "lr=0.1"]) == 2
     err = capsys.readouterr().err
     assert "trials.csv: line 2" in err and "Traceback" not in err
+
+
+def test_tune_an_optional_parameter(tmp_path, capsys):
+    """ratio_lr is None (the official update) unless searched: the checkpoint's own trial keeps the
+    name it had before the parameter existed, and a trial that sets it leaves no trace on the next."""
+    from tdatrack.evaluation.tune import TUNABLE, _track
+
+    root = _bench(tmp_path / "bench")
+    cfg = TrackerConfig(model=tiny_config(), track=TrackConfig(lr=0.9, penalty_k=0.06))
+    ck = save_checkpoint(tmp_path / "tiny.pt", random_net(cfg.model).state_dict(), cfg)
+    out = tmp_path / "tune"
+    assert main(["tune", "--checkpoint", str(ck), "--root", str(root), "--out", str(out),
+                 "--space", "ratio_lr=0"]) == 0
+    assert "ratio_lr=official" in capsys.readouterr().out
+    rows = {r["id"]: json.loads(r["params"]) for r in csv.DictReader(open(out / "trials.csv"))}
+    own = {k: float(getattr(cfg.track, k)) for k in TUNABLE if k != "ratio_lr"}
+    assert set(rows) == {trial_id(own), trial_id({**own, "ratio_lr": 0.0})}
+    boxes = np.loadtxt(out / "trials" / trial_id({**own, "ratio_lr": 0.0}) / "drift.txt", delimiter=",")
+    assert np.allclose(boxes[:, 2] / boxes[:, 3], 20 / 24)  # the init box's aspect ratio throughout
+    assert not np.allclose(boxes[1:, 2:], boxes[0, 2:])  # while its size follows the regression
+
+    from tdatrack.tracking.tracker import Tracker
+    from tdatrack.data.benchmarks import open_benchmark
+
+    trk = Tracker.from_checkpoint(ck, device="cpu")
+    seq = open_benchmark(root)[0]
+    _track(trk, {**own, "ratio_lr": 0.0}, seq, tmp_path / "a")
+    _track(trk, own, seq, tmp_path / "b")
+    assert trk.config.ratio_lr is None

@@ -9,6 +9,7 @@ error that names the key and the file, never a silently ignored setting.
 from __future__ import annotations
 
 import dataclasses
+import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,6 +49,10 @@ class TrackConfig:
     penalty_k: float = 0.0595
     window_influence: float = 0.43985
     lr: float = 0.3148
+    # Rate of the box's aspect-ratio update as a fraction of lr's (0: the box keeps its
+    # initial aspect ratio, as CSRT/DSST do; 1: same rate, updated geometrically). None: the
+    # official update, width and height blended linearly.
+    ratio_lr: float | None = None
     w2: float = 1.0  # weight of the 2-way softmax score
     w3: float = 1.0  # weight of the soft-centre score
     strict: float = 0.5  # keep the initial crop size once the target covers this fraction of the image
@@ -59,6 +64,8 @@ class TrackConfig:
     def __post_init__(self):
         if self.score_mode not in ("sigmoid", "legacy"):
             raise TdaError(f"track.score_mode must be 'sigmoid' or 'legacy', got {self.score_mode!r}")
+        if self.ratio_lr is not None and not 0.0 <= self.ratio_lr <= 1.0:
+            raise TdaError(f"track.ratio_lr must be in [0, 1] or null, got {self.ratio_lr!r}")
 
 
 @dataclass
@@ -94,7 +101,7 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
         inner = args[0] if args else Any
         seq = [_coerce(v, inner, f"{where}[{i}]") for i, v in enumerate(value)]
         return tuple(seq) if origin is tuple else seq
-    if origin is typing.Union or str(origin) == "types.UnionType":
+    if origin is typing.Union or origin is types.UnionType:
         args = typing.get_args(tp)
         if value is None and type(None) in args:
             return None

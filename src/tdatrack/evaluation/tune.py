@@ -32,7 +32,9 @@ from ..fileio import atomic_write_text
 
 METRICS = ("success", "precision", "norm_precision")
 # the numeric TrackConfig fields; score_mode is a switch, not a search dimension
-TUNABLE = tuple(f.name for f in dataclasses.fields(TrackConfig) if f.type in (float, "float"))
+TUNABLE = tuple(f.name for f in dataclasses.fields(TrackConfig) if f.type in (float, "float", "float | None"))
+# those whose default None selects the official behaviour: a trial leaves them out unless it searches them
+OPTIONAL = tuple(f.name for f in dataclasses.fields(TrackConfig) if f.type == "float | None")
 
 
 @dataclass(frozen=True)
@@ -178,8 +180,10 @@ def _write_csv(path: Path, trials: list[Trial]) -> None:
 def _track(tracker, params: dict, seq, out: Path) -> None:
     from .runner import run_sequence
 
-    # params holds every tunable value, so the previous trial's leave no trace
-    tracker.config = dataclasses.replace(tracker.config, **params)  # the tracker reads it every frame
+    # params holds every tunable value (an optional one it leaves out is None), so the previous
+    # trial's leave no trace
+    full = {**dict.fromkeys(OPTIONAL), **params}
+    tracker.config = dataclasses.replace(tracker.config, **full)  # the tracker reads it every frame
     run_sequence(tracker, seq, out)
 
 
@@ -249,7 +253,8 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
     resolve_device(device)  # a bad --device fails here, not in a worker
     # a trial is a whole set of tunable values (the unsearched ones the checkpoint's), so searches
     # over different keys in one folder recognise the configurations they share
-    reference = {k: float(getattr(own, k)) for k in TUNABLE}
+    # (an optional value at None stays out, so trial names do not change when one is added)
+    reference = {k: float(getattr(own, k)) for k in TUNABLE if getattr(own, k) is not None}
     params_of = {trial_id(p): p for p in [reference] + [{**reference, **p} for p in candidates(space, trials, seed)]}
     index = {tid: k for k, tid in enumerate(params_of)}
 
@@ -272,7 +277,8 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
         preds = read_box_files([folder / f"{n}.txt" for n in names], 4, "result")
         r = evaluate_tracker(tid, gts, preds, protocol, names, absent, _cache=cache)
         trial = Trial(tid, params, r.success(), r.precision(), r.norm_precision(), _mean_fps(folder, names))
-        label = ", ".join(f"{d.name}={params[d.name]:g}" for d in space)
+        label = ", ".join(f"{d.name}={params[d.name]:g}" if d.name in params else f"{d.name}=official"
+                          for d in space)
         own_tag = " (the checkpoint's own values)" if index[tid] == 0 else ""
         log(f"trial {index[tid] + 1}/{len(params_of)}{own_tag}: {label}: success {trial.success:.3f}  "
             f"precision {trial.precision:.3f}  norm. precision {trial.norm_precision:.3f}")
@@ -330,7 +336,7 @@ def format_trials(result: TuneResult, top: int = 10) -> str:
     rows = []
     for t in result.trials[:top]:
         tag = t.id + (" *" if t.id == result.reference.id else "")
-        rows.append([tag] + [f"{t.params[k]:g}" for k in keys]
+        rows.append([tag] + [f"{t.params[k]:g}" if t.params.get(k) is not None else "-" for k in keys]
                     + [f"{t.success:.3f}", f"{t.precision:.3f}", f"{t.norm_precision:.3f}"])
     widths = [max(len(r[i]) for r in rows + [head]) for i in range(len(head))]
     line = lambda r: "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))

@@ -224,6 +224,12 @@ class Tracker:
         cy = bbox[1] + self.center[1]
         width = self.size[0] * (1 - lr) + bbox[2] * lr
         height = self.size[1] * (1 - lr) + bbox[3] * lr
+        if c.ratio_lr is not None:
+            # scale as the official blend gives it; aspect ratio moved geometrically at its own rate
+            area = width * height
+            old_ratio = self.size[0] / self.size[1]
+            ratio = old_ratio * (max(bbox[2], 1e-5) / max(bbox[3], 1e-5) / old_ratio) ** (lr * c.ratio_lr)
+            width, height = math.sqrt(area * ratio), math.sqrt(area / ratio)
         ih, iw = image_shape[:2]
         cx = max(0.0, min(cx, iw))
         cy = max(0.0, min(cy, ih))
