@@ -8,7 +8,8 @@ against the plain discriminator); +OM+TC (temporal contexts too, plain
 discriminator); TDA (both, temporal-consistent discriminator). Each row is trained
 with every seed, tested on the night and day renderings of the test scenes with
 `tdatrack test`, scored with `tdatrack eval` (tda protocol); the table (mean and
-spread over seeds, training time) goes to stdout and to benchmarks/ablation.md.
+spread over seeds, training time) goes to stdout and to WORK/ablation.md (--md
+elsewhere; benchmarks/ablation.md is the curated record, never overwritten by a run).
 Runs resume: a finished run or result is not redone.
 """
 
@@ -47,13 +48,16 @@ def main():
     ap.add_argument("--seeds", type=int, nargs="+", default=[1])
     ap.add_argument("--preset", default="cpu-tiny")
     ap.add_argument("--work", default="runs/ablation")
-    ap.add_argument("--md", default=str(Path(__file__).with_name("ablation.md")))
+    ap.add_argument("--md", default=None, help="where the table goes (default: WORK/ablation.md)")
     ap.add_argument("--rows", nargs="+", choices=list(ALL_ROWS), default=list(ROWS),
                     help="rows to run (default: the paper's four)")
     ap.add_argument("--peers", nargs="*", default=[], help="OpenCV peers scored on the same scenes (csrt kcf ...)")
     ap.add_argument("overrides", nargs="*")
     args = ap.parse_args()
     work = Path(args.work)
+    md = Path(args.md) if args.md else work / "ablation.md"
+    if md.resolve() == Path(__file__).with_name("ablation.md").resolve():
+        raise SystemExit(f"error: --md {md} is the curated record; write the table elsewhere")
     test_name = Path(args.test).resolve().name
     scores: dict[str, dict[str, list[float]]] = {}
     times: dict[str, list[float]] = {}
@@ -111,8 +115,9 @@ def main():
     table = "\n".join(lines)
     print(table)
     cmd = " ".join(sys.argv)
-    Path(args.md).write_text(f"# Ablation (paper Table III) on synthetic night scenes\n\nCommand: `{cmd}`\n"
-                             f"Seeds: {args.seeds}; preset {args.preset}.\n\n{table}\n")
+    md.parent.mkdir(parents=True, exist_ok=True)
+    md.write_text(f"# Ablation (paper Table III) on synthetic night scenes\n\nCommand: `{cmd}`\n"
+                  f"Seeds: {args.seeds}; preset {args.preset}.\n\n{table}\n")
 
 
 if __name__ == "__main__":
