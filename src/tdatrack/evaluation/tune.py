@@ -21,6 +21,7 @@ import io
 import itertools
 import json
 import math
+import typing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,10 +32,11 @@ from ..errors import TdaError
 from ..fileio import atomic_write_text
 
 METRICS = ("success", "precision", "norm_precision")
+_HINTS = typing.get_type_hints(TrackConfig)  # resolved types, not the annotations' text
 # the numeric TrackConfig fields; score_mode is a switch, not a search dimension
-TUNABLE = tuple(f.name for f in dataclasses.fields(TrackConfig) if f.type in (float, "float", "float | None"))
+TUNABLE = tuple(f.name for f in dataclasses.fields(TrackConfig) if _HINTS[f.name] in (float, float | None))
 # those whose default None selects the official behaviour: a trial leaves them out unless it searches them
-OPTIONAL = tuple(f.name for f in dataclasses.fields(TrackConfig) if f.type == "float | None")
+OPTIONAL = tuple(k for k in TUNABLE if _HINTS[k] == float | None)
 
 
 @dataclass(frozen=True)

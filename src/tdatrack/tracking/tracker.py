@@ -228,7 +228,7 @@ class Tracker:
             # scale as the official blend gives it; aspect ratio moved geometrically at its own rate
             area = width * height
             old_ratio = self.size[0] / self.size[1]
-            ratio = old_ratio * (max(bbox[2], 1e-5) / max(bbox[3], 1e-5) / old_ratio) ** (lr * c.ratio_lr)
+            ratio = old_ratio * (bbox[2] / bbox[3] / old_ratio) ** (lr * c.ratio_lr)  # sizes >= 1 px (decode_loc)
             width, height = math.sqrt(area * ratio), math.sqrt(area / ratio)
         ih, iw = image_shape[:2]
         cx = max(0.0, min(cx, iw))
