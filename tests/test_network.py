@@ -171,7 +171,9 @@ def test_golden_outputs_of_the_official_code(shared_dir):
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        for exact, tol in ((True, 1e-6), (False, 1e-4)):
+        # 1e-5 is the parity target; the golden file was recorded on an AVX-512 host, and
+        # oneDNN's AVX2 kernels sum in another order (1.5e-6 apart on an AMD EPYC)
+        for exact, tol in ((True, 1e-5), (False, 1e-4)):
             set_exact_numerics(net, exact)
             with torch.no_grad():
                 state_t = net.init_state(net.template_features(z), x0)

@@ -18,7 +18,11 @@ def explain_step(net: TCTrackNet, state: TrackState, x: torch.Tensor) -> tuple[d
     # the tracker's state was made under inference_mode: plain copies can enter autograd
     state = TrackState(*(t.clone() for t in state.tensors()))
     x = x.clone()
-    with torch.enable_grad():
+    # the math kernel: the CPU flash-attention backward returns NaN on AVX2 hosts when the
+    # scores are huge (an untrained net's memory reaches 1e9); the explanation is off the hot path
+    from torch.nn.attention import SDPBackend, sdpa_kernel
+
+    with torch.enable_grad(), sdpa_kernel([SDPBackend.MATH]):
         xf, _ = net.backbone(x.unsqueeze(1), (state.window1, state.window2))
         feat = xf[:, 0].detach().requires_grad_(True)
         src = net.similarity(feat, state.zf)
