@@ -13,8 +13,8 @@ transforms add rounding of about 1e-5 relative (tests bound it). The transforms
 come from Toom-Cook interpolation at the points 0, ±1, ±2, ±1/2 and infinity:
 with V the (n x n) Vandermonde matrix of the points, ``B^T = V^-T``, ``G`` and
 ``A^T`` the Vandermonde rows of the kernel and of the output (transposition of the
-linear-convolution algorithm). The 2-D transforms are Kronecker products, so each
-is one matrix product over channels-last tiles.
+linear-convolution algorithm). The 2-D transforms are applied one axis at a time,
+each a matrix product over channels-last tiles.
 """
 
 from __future__ import annotations
@@ -64,8 +64,8 @@ class WinogradConv2d(nn.Module):
         u = np.einsum("ik,ockl,jl->ijco", g, w, g).reshape(self.n * self.n, c, k)
         dev = weight.device
         self.register_buffer("u", torch.from_numpy(u).float().to(dev))  # (n², Cin, Cout)
-        self.register_buffer("kb", torch.from_numpy(np.kron(b_t, b_t)).float().to(dev))  # (n², n²)
-        self.register_buffer("ka", torch.from_numpy(np.kron(a_t, a_t)).float().to(dev))  # (m², n²)
+        self.register_buffer("bt", torch.from_numpy(b_t).float().to(dev))  # (n, n)
+        self.register_buffer("at", torch.from_numpy(a_t).float().to(dev))  # (m, n)
         b = bias.detach().float() if bias is not None else torch.zeros(k, device=dev)
         self.register_buffer("bias", b.clone())
 
@@ -85,10 +85,14 @@ class WinogradConv2d(nn.Module):
         xh = F.pad(x.permute(0, 2, 3, 1), (0, 0, p, wp - w - p, p, hp - h - p)).contiguous()
         tiles = xh.as_strided((n, n, n_, th, tw, c), (wp * c, c, hp * wp * c, m * wp * c, m * c, 1))
         tiles_n = n_ * th * tw
-        v = (self.kb @ tiles.reshape(n * n, tiles_n * c)).view(n * n, tiles_n, c)
+        # the 2-D transforms one axis at a time: 2n multiply-adds per element instead of the
+        # Kronecker product's n² (F(4x4, 5x5): 16 instead of 64)
+        rows = (self.bt @ tiles.reshape(n, n * tiles_n * c)).view(n, n, tiles_n * c)
+        v = torch.matmul(self.bt, rows).view(n * n, tiles_n, c)
         prod = torch.bmm(v, self.u)  # (n², tiles, Cout)
         k = self.out_channels
-        y = (self.ka @ prod.view(n * n, tiles_n * k)).view(m, m, n_, th, tw, k)
+        cols = torch.matmul(self.at, prod.view(n, n, tiles_n * k))  # (n, m, tiles * Cout)
+        y = (self.at @ cols.view(n, m * tiles_n * k)).view(m, m, n_, th, tw, k)
         # the bias add is the pass that gathers the tiles into image order
         out = y.new_empty(n_, th, m, tw, m, k)
         b = self.bias if bias is None else bias.reshape(n_, 1, 1, 1, 1, k)
