@@ -187,8 +187,8 @@ def methods():
         "ours without post-processing": (ours, PostConfig.none(), True),
         "ours without LK points / camera motion": (AssociationConfig(use_points=False, camera_motion=False),
                                                     PostConfig(), False),
-        "ours, gaps ≤ 20 interpolated, no extrapolation (the shipped models' mining)":
-            (ours, PostConfig(max_gap=20, extrapolate=0), True),
+        "ours, gaps ≤ 20 interpolated, no extrapolation (the shipped models' mining: --legacy-post)":
+            (ours, PostConfig(max_gap=20, extrapolate=0, stabilise=False), True),
         "ours, cheap LK (--association cheap-lk)": (AssociationConfig.cheap_lk(), PostConfig(), True),
         "ours": (ours, PostConfig(), True),
     }
@@ -204,6 +204,22 @@ def run_method(spec, dets, meta, frames_cache):
         a.update(d, frames_cache[t] if images else None)
     dt = time.perf_counter() - t0
     return postprocess(a.finish(), tuple(meta["size"]), post, a.camera, a.leftovers), len(dets) / dt
+
+
+def _machine() -> str:
+    """CPU model, cores and the OpenCV build: the rendered scenes (and so the GT) and LK's
+    rounding differ between OpenCV releases, the speeds between machines."""
+    import platform
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, OpenCV {cv2.__version__}"
 
 
 def main(argv=None):
@@ -304,7 +320,8 @@ for car/person/bike scenes, score threshold 0.02; synthetic top-down night sprit
 COCO training data, so its numbers say more about the detector than about the association.
 Detector recall (a detection at IoU ≥ 0.5 with a visible GT box, any score): {rec}.
 
-Association speed in this run (2 shared CPU cores, LK on 640x360 frames where used): {speed}.
+Association speed in this run ({_machine()}, LK on 640x360 frames where used, cheap-lk at
+320 px): {speed}.
 Detector speed: {dfps or 'n/a'}.
 """
     Path(args.out).write_text(md)

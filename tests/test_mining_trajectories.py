@@ -92,6 +92,26 @@ def test_linking_across_an_occlusion_and_extension():
     assert out[0].frames[0] == 0 and out[0].observed[:10].all()
 
 
+def test_gaps_are_filled_in_camera_stabilised_coordinates():
+    # a target still in the world while the camera speeds up (the image shifts 0.2 t² px):
+    # the associator misses it in frames 10..29
+    def cam(t):
+        return np.array([[1.0, 0, 0.2 * t * t], [0, 1.0, 0], [0, 0, 1]])
+
+    cams = [cam(t) for t in range(40)]
+    frames = list(range(0, 10)) + list(range(30, 40))
+    tr = _track(1, frames, lambda f: [90 + 0.2 * f * f, 70, 20, 20])
+    cfg = PostConfig(min_length=5, smooth_sigma=0, link_gap=0, extend=0, extrapolate=0)
+    out = postprocess([tr], (640, 360), cfg, camera=cams)[0]
+    k = list(out.frames).index(20)
+    assert not out.observed[k]
+    assert np.isclose(out.boxes[k, 0], 90 + 80)  # where the camera put it at frame 20
+    # the line between frames 9 and 30 in the image is 22 px off
+    flat = postprocess([tr], (640, 360), PostConfig(min_length=5, smooth_sigma=0, link_gap=0, extend=0,
+                                                    extrapolate=0, stabilise=False), camera=cams)[0]
+    assert abs(flat.boxes[k, 0] - 170) > 20
+
+
 def test_mot_roundtrip(tmp_path):
     out = postprocess([_track(5, range(12), lambda f: [10 + f, 20, 16, 16])], (400, 200))
     text = mot_lines(out)

@@ -49,6 +49,9 @@ def register(sub) -> None:
     p.add_argument("--extrapolate", type=int, default=10,
                    help="frames each trajectory end may grow by at constant velocity where the detector "
                         "missed them (default 10; 0: off)")
+    p.add_argument("--legacy-post", action="store_true",
+                   help="post-processing as the shipped models were mined: gaps interpolated, ends extrapolated "
+                        "and tracks smoothed in image coordinates instead of camera-stabilised ones")
     p.add_argument("--no-crops", action="store_true", help="tracks, index and report only")
     p.add_argument("--save-detections", action="store_true",
                    help="also write OUT/detections/<video>/<frame>.txt (re-associate later with --detector precomputed)")
@@ -100,7 +103,7 @@ def run(args) -> int:
                        text_threshold=args.text_threshold, nms_iou=args.nms_iou, tiles=args.tiles,
                        association=args.association,
                        min_length=args.min_length, max_gap=args.max_gap, extrapolate=args.extrapolate,
-                       crops=not args.no_crops, save_detections=args.save_detections,
+                       legacy_post=args.legacy_post, crops=not args.no_crops, save_detections=args.save_detections,
                        gt=args.gt, sim_seed=args.sim_seed)
     res = mine(videos, args.out, opts, shard=shard, workers=args.workers, overwrite=args.overwrite,
                progress=not args.quiet)

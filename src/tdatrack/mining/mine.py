@@ -160,6 +160,8 @@ class MineOptions:
     min_length: int = 10
     max_gap: int = 60  # post-processing: longest gap interpolated
     extrapolate: int = 10  # post-processing: frames each trajectory end may grow by
+    # post-processing as the shipped models were mined: gaps filled in image coordinates
+    legacy_post: bool = False
     crops: bool = True
     save_detections: bool = False
     contact_frames: int = 12
@@ -314,7 +316,8 @@ def mine_video(video: VideoInput, opts: MineOptions, out: Path, detector=None, o
     associator = Associator(AssociationConfig.preset(opts.association))
     official = opts.association == "official"
     post = PostConfig.none() if official else PostConfig(min_length=opts.min_length, max_gap=opts.max_gap,
-                                                         extrapolate=opts.extrapolate)
+                                                         extrapolate=opts.extrapolate,
+                                                         stabilise=not opts.legacy_post)
     det_dir = _fresh_dir(out / "detections" / f".{video.name}.partial") if opts.save_detections else None
     t_det = t_assoc = 0.0
     n_frames = n_dets = with_dets = 0

@@ -8,11 +8,12 @@ Mining sees the whole video, so this runs offline:
    bridges occlusions and detector dropouts that outlive the online tracker's buffer;
 2. extend: trajectory ends grow with detections no track took (the frames before a track was
    born or confirmed);
-3. per trajectory: gaps up to ``max_gap`` frames are interpolated linearly in centre and
-   log-size (longer gaps stay holes); the ends grow by up to ``extrapolate`` frames along a
-   constant-velocity line (the first and last frames a detector missed, inside the image and
-   the video); Gaussian smoothing over time of centre and log-size;
-   clipping to the image; area and aspect filters; at least ``min_length`` frames, a fraction
+3. per trajectory, in camera-stabilised coordinates when the camera is known: gaps up to
+   ``max_gap`` frames are interpolated linearly in centre and log-size (longer gaps stay
+   holes); the ends grow by up to ``extrapolate`` frames along a constant-velocity line (the
+   first and last frames a detector missed, inside the image and the video); Gaussian
+   smoothing over time of centre and log-size (a camera jerk is not smeared over the
+   frames around it); then, back in the image: clipping; area and aspect filters; at least ``min_length`` frames, a fraction
    ``min_observed`` of them detections.
 
 Ids are renumbered 1.. in order of first frame.
@@ -49,6 +50,7 @@ class PostConfig:
     max_area_frac: float = 0.5  # of the image area
     aspect: tuple[float, float] = (1 / 6, 6.0)  # w/h limits (NetTrack's demo filter)
     min_mean_score: float = 0.0
+    stabilise: bool = True  # interpolate, extrapolate and smooth in camera-stabilised coordinates (when known)
 
     @classmethod
     def none(cls) -> "PostConfig":
@@ -56,7 +58,7 @@ class PostConfig:
         return cls(min_length=1, min_observed=0.0, interpolate=False, link_gap=0, extend=0, extrapolate=0,
                    smooth_sigma=0.0,
                    min_area=10.0,
-                   max_area_frac=1e9, aspect=(0.0, float("inf")))
+                   max_area_frac=1e9, aspect=(0.0, float("inf")), stabilise=False)
 
 
 @dataclass
@@ -236,7 +238,8 @@ def extend_tracks(tracks: list[RawTrack], leftovers, cfg: PostConfig) -> list[Ra
 
 
 def extrapolate_ends(full: np.ndarray, st: np.ndarray, observed: np.ndarray, steps: int,
-                     image_size: tuple[int, int], num_frames: int | None, fit: int = 10):
+                     image_size: tuple[int, int], num_frames: int | None, fit: int = 10,
+                     cams: np.ndarray | None = None):
     """Grow a filled trajectory (frames ``full``, states ``st`` = cx, cy, log w, log h, score)
     by up to ``steps`` frames at each end along the line fitted to the observed states of
     its last (first) ``fit`` frames. It stops where the centre leaves the image, at frame 0
@@ -260,7 +263,8 @@ def extrapolate_ends(full: np.ndarray, st: np.ndarray, observed: np.ndarray, ste
             if t < 0 or (num_frames is not None and t >= num_frames):
                 break
             x = at + vel * (t - edge)
-            if not (0 <= x[0] < W and 0 <= x[1] < H):
+            c = x[:2] if cams is None else cams[t, :2, :2] @ x[:2] + cams[t, :2, 2]  # the image's centre
+            if not (0 <= c[0] < W and 0 <= c[1] < H):
                 break
             new.append((t, np.concatenate([x, st[0 if direction < 0 else -1, 4:]])))
         if new:
@@ -275,6 +279,23 @@ def extrapolate_ends(full: np.ndarray, st: np.ndarray, observed: np.ndarray, ste
     return np.concatenate(parts_f), np.concatenate(parts_s), np.concatenate(parts_o)
 
 
+def _camera_states(st: np.ndarray, cams: np.ndarray, inverse: bool) -> np.ndarray:
+    """(N, 4) cx, cy, log w, log h with (N, 3, 3) cumulative camera transforms: image → frame-0
+    coordinates (``inverse``) or back. Sizes follow the transform's scale (its rotation is
+    left out: boxes stay axis-aligned)."""
+    A = cams[:, :2, :2]
+    scale = np.sqrt(np.abs(np.linalg.det(A)))
+    out = st.copy()
+    if inverse:
+        inv = np.linalg.inv(A)
+        out[:, :2] = np.einsum("nij,nj->ni", inv, st[:, :2] - cams[:, :2, 2])
+        out[:, 2:4] -= np.log(scale)[:, None]
+    else:
+        out[:, :2] = np.einsum("nij,nj->ni", A, st[:, :2]) + cams[:, :2, 2]
+        out[:, 2:4] += np.log(scale)[:, None]
+    return out
+
+
 def postprocess(raw: list[RawTrack], image_size: tuple[int, int], cfg: PostConfig | None = None,
                 camera=None, leftovers=None, num_frames: int | None = None) -> list[Trajectory]:
     """``image_size`` is (width, height); ``camera`` and ``leftovers`` come from the associator
@@ -285,6 +306,8 @@ def postprocess(raw: list[RawTrack], image_size: tuple[int, int], cfg: PostConfi
     if num_frames is None and leftovers:
         num_frames = len(leftovers)
     out: list[Trajectory] = []
+    cams = np.asarray(camera, np.float64) if camera is not None and len(camera) else None
+    stable = cfg.stabilise and cams is not None
     for tr in extend_tracks(link_tracklets(raw, cfg, camera), leftovers, cfg):
         if not tr.frames:
             continue
@@ -297,15 +320,20 @@ def postprocess(raw: list[RawTrack], image_size: tuple[int, int], cfg: PostConfi
         if not len(frames):
             continue
         state = np.concatenate([boxes[:, :2] + boxes[:, 2:] / 2, np.log(boxes[:, 2:]), scores[:, None]], 1)
+        if stable:  # gaps and ends follow the world, not the image: the camera moves meanwhile
+            state[:, :4] = _camera_states(state[:, :4], cams[frames], inverse=True)
         if cfg.interpolate:
             full, st, observed = _fill(frames, state, cfg.max_gap)
         else:
             full, st, observed = frames, state, np.ones(len(frames), bool)
         inner = (full[0], full[-1])
-        full, st, observed = extrapolate_ends(full, st, observed, cfg.extrapolate, image_size, num_frames)
+        full, st, observed = extrapolate_ends(full, st, observed, cfg.extrapolate, image_size, num_frames,
+                                              cams=cams if stable else None)
         runs = np.split(np.arange(len(full)), np.flatnonzero(np.diff(full) > 1) + 1)
         for r in runs:  # smooth each contiguous run, never across a hole
             st[r, :4] = _gauss_smooth(st[r, :4], cfg.smooth_sigma)
+        if stable:
+            st[:, :4] = _camera_states(st[:, :4], cams[full], inverse=False)
         w, h = np.exp(st[:, 2]), np.exp(st[:, 3])
         x1, y1 = np.clip(st[:, 0] - w / 2, 0, W), np.clip(st[:, 1] - h / 2, 0, H)
         x2, y2 = np.clip(st[:, 0] + w / 2, 0, W), np.clip(st[:, 1] + h / 2, 0, H)
