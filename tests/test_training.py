@@ -1,4 +1,5 @@
 import copy
+import math
 import os
 import socket
 
@@ -227,6 +228,28 @@ def test_steps_change_the_weights_and_lower_the_loss(tmp_path, mode):
     if mode != "baseline":
         assert "adv" in logs and "d_loss" in logs
         assert any(not torch.equal(v, d_before[k]) for k, v in tr.discs.state_dict().items())
+
+
+def test_a_nan_gradient_skips_the_step(tmp_path):
+    # a finite loss whose gradient holds a NaN (what the CPU flash-attention backward can give):
+    # no weight of either network moves, and the next good step goes through
+    cfg = small_cfg(tmp_path, freeze_epochs=0, batch_size=4)
+    tr = Trainer(cfg, device="cpu", sets=sets(), progress=False)
+    tr._set_mode(1)
+    tr._build_optimizer(1)
+    s, t = _fixed_batch(tr, "source"), _fixed_batch(tr, "target")
+    before = {k: v.detach().clone() for k, v in tr.model.named_parameters()}  # weights, not BN statistics
+    d_before = {k: v.detach().clone() for k, v in tr.discs.named_parameters()}
+    logs = tr.step(s, t)
+    assert math.isfinite(logs["total"])
+    tr.model.grader.cls1.weight.grad.view(-1)[0] = float("nan")
+    assert not tr.optimizer_step(logs)
+    assert all(torch.equal(v, before[k]) for k, v in tr.model.named_parameters())
+    assert all(torch.equal(v, d_before[k]) for k, v in tr.discs.named_parameters())
+    assert all(p.grad is None for p in tr.model.parameters())
+    assert tr.optimizer_step(tr.step(s, t))
+    assert torch.isfinite(tr.model.grader.cls1.weight).all()
+    assert not torch.equal(tr.model.grader.cls1.weight, before["grader.cls1.weight"])
 
 
 @pytest.mark.parametrize("joint", [True, False])

@@ -9,8 +9,8 @@ One iteration of TDA, in the fixed least-squares formulation (source label 0, ta
    tracker's adversarial loss ``adv_weight * mean((D(M_t) - 0)^2)``, which pulls the target
    towards the source label; both backpropagate into the tracker;
 3. the discriminator learns ``mean((D(M_s) - 0)^2) + mean((D(M_t) - 1)^2)`` on detached maps;
-4. finite losses only: clip each network's gradient norm over its optimised
-   parameters, step both optimisers.
+4. finite losses and gradients only: clip each network's gradient norm over its optimised
+   parameters, step both optimisers (a non-finite loss or norm skips the step).
 
 ``da.legacy_grl`` reproduces the official combination (a -0.1 gradient-reversal layer
 on the discriminator input plus flipped labels, outputs summed over B*T and divided by 5).
@@ -372,7 +372,10 @@ class Trainer:
             i += n
 
     def optimizer_step(self, logs: dict) -> bool:
-        """Clip and step when every loss is finite and below ``optim.max_loss``."""
+        """Clip and step when every loss is finite and below ``optim.max_loss`` and both
+        networks' gradient norms are finite: a finite loss can still have NaN gradients
+        (PyTorch's CPU flash-attention backward gives them on AVX2 hosts for huge scores),
+        and clipping would spread them into every weight."""
         cfg = self.cfg.optim
         total = logs.get("total", float("nan"))
         ok = math.isfinite(total) and total <= cfg.max_loss and all(
@@ -382,16 +385,21 @@ class Trainer:
             dist.all_reduce(flag, op=dist.ReduceOp.MIN)
             ok = bool(flag.item() > 0)
         params = [p for g in self.opt.param_groups for p in g["params"]]
+        d_params = [p for p in self.discs.parameters() if p.grad is not None] if self.d_opt is not None else []
         if ok:
-            torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+            # DDP averaged the model's gradients and _allreduce_grads the discriminators': every
+            # rank sees the same norms and takes the same decision
+            norm = torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+            if d_params:
+                self._allreduce_grads(d_params)
+                norm = norm + torch.nn.utils.clip_grad_norm_(d_params, cfg.grad_clip)
+            ok = bool(torch.isfinite(norm))
+        if ok:
             self.opt.step()
+            if d_params:
+                self.d_opt.step()
         self.opt.zero_grad(set_to_none=True)
         if self.d_opt is not None:
-            d_params = [p for p in self.discs.parameters() if p.grad is not None]
-            if ok and d_params:
-                self._allreduce_grads(d_params)
-                torch.nn.utils.clip_grad_norm_(d_params, cfg.grad_clip)
-                self.d_opt.step()
             self.d_opt.zero_grad(set_to_none=True)
         return ok
 
