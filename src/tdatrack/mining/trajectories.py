@@ -13,8 +13,8 @@ Mining sees the whole video, so this runs offline:
    holes); the ends grow by up to ``extrapolate`` frames along a constant-velocity line (the
    first and last frames a detector missed, inside the image and the video); Gaussian
    smoothing over time of centre and log-size (a camera jerk is not smeared over the
-   frames around it); then, back in the image: clipping; area and aspect filters; at least ``min_length`` frames, a fraction
-   ``min_observed`` of them detections.
+   frames around it); then, back in the image: clipping, area and aspect filters, at least
+   ``min_length`` frames with a fraction ``min_observed`` of them detections.
 
 Ids are renumbered 1.. in order of first frame.
 """
