@@ -40,6 +40,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "src"))
 
 from tdatrack.data.synth import Scene, scene_seed  # noqa: E402
+from tdatrack.evaluation.speed import cpu_model  # noqa: E402
 from tdatrack.mining.association import AssociationConfig, Associator, per_frame_tracks  # noqa: E402
 from tdatrack.mining.detectors import Detections  # noqa: E402
 from tdatrack.mining.simulated import simulate_detections  # noqa: E402
@@ -209,17 +210,7 @@ def run_method(spec, dets, meta, frames_cache):
 def _machine() -> str:
     """CPU model, cores and the OpenCV build: the rendered scenes (and so the GT) and LK's
     rounding differ between OpenCV releases, the speeds between machines."""
-    import platform
-
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, OpenCV {cv2.__version__}"
+    return f"{cpu_model()}, {os.cpu_count()} cores, OpenCV {cv2.__version__}"
 
 
 def main(argv=None):

@@ -24,6 +24,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "src"))
 
+from tdatrack.evaluation.speed import cpu_model  # noqa: E402
 from tdatrack.mining.association import AssociationConfig, Associator  # noqa: E402
 from tdatrack.mining.detectors import Detections  # noqa: E402
 from tdatrack.mining.trajectories import PostConfig, postprocess  # noqa: E402
@@ -116,18 +117,6 @@ def hf_random(kind):
     return proc, hf.Owlv2ForObjectDetection(cfg)  # B/16 at 960x960
 
 
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    import platform
-
-    return platform.processor() or platform.machine()
-
-
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--frames", type=int, default=1000)
@@ -148,7 +137,7 @@ def main(argv=None):
 
     images, dets = scene(args.frames, args.objects)
     print(f"association, {args.objects} objects, {args.frames} frames of 640x360 "
-          f"({np.mean([len(d) for d in dets]):.1f} detections a frame), {_cpu()}, {os.cpu_count()} CPU cores, "
+          f"({np.mean([len(d) for d in dets]):.1f} detections a frame), {cpu_model()}, {os.cpu_count()} CPU cores, "
           f"OpenCV {cv2.__version__}:")
     rows = [("ours without LK points / camera motion (--association fast)", AssociationConfig(use_points=False,
                                                                                  camera_motion=False), False),

@@ -8,6 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from torch.nn.attention import SDPBackend, sdpa_kernel
 
 from ..models.network import TCTrackNet, TrackState
 
@@ -20,8 +21,6 @@ def explain_step(net: TCTrackNet, state: TrackState, x: torch.Tensor) -> tuple[d
     x = x.clone()
     # the math kernel: the CPU flash-attention backward returns NaN on AVX2 hosts when the
     # scores are huge (an untrained net's memory reaches 1e9); the explanation is off the hot path
-    from torch.nn.attention import SDPBackend, sdpa_kernel
-
     with torch.enable_grad(), sdpa_kernel([SDPBackend.MATH]):
         xf, _ = net.backbone(x.unsqueeze(1), (state.window1, state.window2))
         feat = xf[:, 0].detach().requires_grad_(True)

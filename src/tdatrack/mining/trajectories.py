@@ -101,17 +101,15 @@ def _fill(frames: np.ndarray, values: np.ndarray, max_gap: int) -> tuple[np.ndar
     return full, out, np.isin(full, frames)
 
 
-def _stabilised(tr: RawTrack, camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _stabilised(tr: RawTrack, cams: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Frames, centres and sizes (sqrt area) of a track in frame-0 coordinates."""
     f = np.asarray(tr.frames, int)
     b = np.asarray(tr.boxes, np.float64).reshape(-1, 4)
-    c = b[:, :2] + b[:, 2:] / 2
-    size = np.sqrt(np.maximum(b[:, 2] * b[:, 3], 1e-6))
-    if camera is not None and len(camera):
-        inv = np.linalg.inv(np.asarray(camera)[np.clip(f, 0, len(camera) - 1)])
-        c = np.einsum("nij,nj->ni", inv[:, :2, :2], c) + inv[:, :2, 2]
-        size = size * np.sqrt(np.abs(np.linalg.det(inv[:, :2, :2])))
-    return f, c, size
+    st = np.concatenate([b[:, :2] + b[:, 2:] / 2, 0.5 * np.log(np.maximum(b[:, 2:3] * b[:, 3:4], 1e-6))], 1)
+    st = np.concatenate([st, st[:, 2:3]], 1)  # log sqrt-area stands in for both log-sides
+    if cams is not None:
+        st = _camera_states(st, cams[np.clip(f, 0, len(cams) - 1)], inverse=True)
+    return f, st[:, :2], np.exp(st[:, 2])
 
 
 def _fit(f, c, at):
@@ -131,10 +129,11 @@ def link_tracklets(raw: list[RawTrack], cfg: PostConfig, camera=None) -> list[Ra
               for t in raw if t.frames]
     if cfg.link_gap <= 0 or len(tracks) < 2:
         return tracks
+    cams = _as_cams(camera)
     for _ in range(4):
         info = []
         for t in tracks:
-            f, c, size = _stabilised(t, camera)
+            f, c, size = _stabilised(t, cams)
             k = min(len(f), 10)
             end, vel = _fit(f[-k:], c[-k:], f[-1])
             start, _ = _fit(f[:k], c[:k], f[0])
@@ -279,6 +278,11 @@ def extrapolate_ends(full: np.ndarray, st: np.ndarray, observed: np.ndarray, ste
     return np.concatenate(parts_f), np.concatenate(parts_s), np.concatenate(parts_o)
 
 
+def _as_cams(camera) -> np.ndarray | None:
+    """The associator's cumulative camera transforms as one (N, 3, 3) array (None: unknown)."""
+    return np.asarray(camera, np.float64) if camera is not None and len(camera) else None
+
+
 def _camera_states(st: np.ndarray, cams: np.ndarray, inverse: bool) -> np.ndarray:
     """(N, 4) cx, cy, log w, log h with (N, 3, 3) cumulative camera transforms: image → frame-0
     coordinates (``inverse``) or back. Sizes follow the transform's scale (its rotation is
@@ -306,9 +310,9 @@ def postprocess(raw: list[RawTrack], image_size: tuple[int, int], cfg: PostConfi
     if num_frames is None and leftovers:
         num_frames = len(leftovers)
     out: list[Trajectory] = []
-    cams = np.asarray(camera, np.float64) if camera is not None and len(camera) else None
+    cams = _as_cams(camera)
     stable = cfg.stabilise and cams is not None
-    for tr in extend_tracks(link_tracklets(raw, cfg, camera), leftovers, cfg):
+    for tr in extend_tracks(link_tracklets(raw, cfg, cams), leftovers, cfg):
         if not tr.frames:
             continue
         order = np.argsort(tr.frames, kind="stable")
