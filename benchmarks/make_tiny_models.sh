@@ -22,11 +22,12 @@ tdatrack synth data/synth-val24 --sequences 24 --frames 150 --domain both --size
 # night-detector failure model (misses, jitter, low scores, clutter, a persistent lamp);
 # association, post-processing and crops are the real `tdatrack mine` pipeline.
 # With a detector that works on your data: --detector grounding-dino --weights DIR.
-# --max-gap 20 --extrapolate 0 --legacy-post: the post-processing the shipped models were mined
-# with (the defaults since then interpolate longer gaps, extrapolate trajectory ends, and do
-# both in camera-stabilised coordinates)
+# --max-gap 20 --extrapolate 0 --legacy-post --association full-lk: the association and
+# post-processing the shipped models were mined with (the defaults since then run LK on
+# 160-px frames, link tracklets with a wider gate, interpolate longer gaps, extrapolate
+# trajectory ends, and do both in camera-stabilised coordinates)
 tdatrack mine --videos data/synth-train/night/data_seq --prompt "object" --detector simulated \
-    --gt data/synth-train/night --out data/mined --max-gap 20 --extrapolate 0 --legacy-post
+    --gt data/synth-train/night --out data/mined --max-gap 20 --extrapolate 0 --legacy-post --association full-lk
 # the day pre-training every row starts from (TDA-Track fine-tunes a TCTrack trained by day)
 tdatrack train --config day-tiny out=runs/day-tiny
 # the four rows of Table III, each fine-tuning day-tiny with the same budget (the tda-tiny

@@ -15,8 +15,9 @@ Detectors:
   $TDATRACK_SHARED/models/yolox-nano is present.
 
 Methods: per-frame detections (no association), the official recipe (IoU-only ByteTrack,
-Kalman unused, no post-processing), ours (Kalman + LK points + camera motion + post-processing)
-and two ablations. Metrics: MOTA and IDF1 (motmetrics, IoU ≥ 0.5), ID switches, and the
+Kalman unused, no post-processing), ours (Kalman + LK points + camera motion + post-processing),
+ours without post-processing, without the LK cues, with the full-resolution LK pass, and the
+association and post-processing the shipped models were mined with. Metrics: MOTA and IDF1 (motmetrics, IoU ≥ 0.5), ID switches, and the
 acceptance number: for every GT object visible in ≥ 20 frames, the best single trajectory's
 coverage — the fraction of the object's visible frames it covers at IoU ≥ 0.5.
 
@@ -182,15 +183,17 @@ def evaluate(gt: np.ndarray, trajs) -> dict:
 
 def methods():
     ours = AssociationConfig()
+    shipped = PostConfig(max_gap=20, extrapolate=0, stabilise=False, link_distance=1.0, link_growth=0.05)
     return {
         "per-frame detections (no association)": None,
         "official recipe (IoU ByteTrack, Kalman unused)": (AssociationConfig.official(), PostConfig.none(), False),
         "ours without post-processing": (ours, PostConfig.none(), True),
-        "ours without LK points / camera motion": (AssociationConfig(use_points=False, camera_motion=False),
-                                                    PostConfig(), False),
-        "ours, gaps ≤ 20 interpolated, no extrapolation (the shipped models' mining: --legacy-post)":
-            (ours, PostConfig(max_gap=20, extrapolate=0, stabilise=False), True),
-        "ours, cheap LK (--association cheap-lk)": (AssociationConfig.cheap_lk(), PostConfig(), True),
+        "ours without LK points / camera motion (--association fast)": (
+            AssociationConfig(use_points=False, camera_motion=False), PostConfig(), False),
+        "the shipped models' mining (--association full-lk --legacy-post --max-gap 20 --extrapolate 0)":
+            (AssociationConfig.full_lk(), shipped, True),
+        "ours, full LK pass (--association full-lk)": (AssociationConfig.full_lk(), PostConfig(), True),
+        "ours, sparse chains split (PostConfig(split_sparse=True))": (ours, PostConfig(split_sparse=True), True),
         "ours": (ours, PostConfig(), True),
     }
 
@@ -215,7 +218,7 @@ def _machine() -> str:
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--sequences", type=int, default=6)
+    p.add_argument("--sequences", type=int, default=40)
     p.add_argument("--frames", type=int, default=150)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache", default=os.environ.get("TDATRACK_MINING_CACHE", "/tmp/tdatrack-mining-bench"))
@@ -286,7 +289,8 @@ def main(argv=None):
     speed = ", ".join(f"{k}: {np.mean(v):.0f} frames/s" for k, v in speeds.items())
     dfps = ", ".join(f"{k}: {np.mean(v):.1f} frames/s" for k, v in det_fps.items())
     rec = ", ".join(f"{k} {v:.0%}" for k, v in recall.items())
-    targets = "; ".join(f"{k}: " + ", ".join(f"{v:.1%}" for v in vs) + f" (lowest {min(vs):.1%})"
+    targets = "; ".join(f"{k}: " + ", ".join(f"{v:.1%}" for v in vs) + f" (lowest {min(vs):.1%}; "
+                        f"{sum(v >= 0.9 for v in vs)} of {len(vs)} scenes at ≥ 90 %, median {np.median(vs):.1%})"
                         for k, vs in per_target.items())
     md = f"""# Mining: trajectory quality on synthetic night videos
 
@@ -311,8 +315,8 @@ for car/person/bike scenes, score threshold 0.02; synthetic top-down night sprit
 COCO training data, so its numbers say more about the detector than about the association.
 Detector recall (a detection at IoU ≥ 0.5 with a visible GT box, any score): {rec}.
 
-Association speed in this run ({_machine()}, LK on 640x360 frames where used, cheap-lk at
-320 px): {speed}.
+Association speed in this run ({_machine()}; ours runs LK on 160-px copies of the frames,
+full-lk on the 640x360 frames): {speed}.
 Detector speed: {dfps or 'n/a'}.
 """
     Path(args.out).write_text(md)

@@ -141,7 +141,7 @@ def main(argv=None):
           f"OpenCV {cv2.__version__}:")
     rows = [("ours without LK points / camera motion (--association fast)", AssociationConfig(use_points=False,
                                                                                  camera_motion=False), False),
-            ("ours, cheap LK (--association cheap-lk)", AssociationConfig.cheap_lk(), True),
+            ("ours, full LK (--association full-lk: the shipped models' mining)", AssociationConfig.full_lk(), True),
             ("ours (--association tdatrack: LK points + camera motion)", AssociationConfig(), True),
             ("official recipe (IoU ByteTrack)", AssociationConfig.official(), False)]
     # interleaved rounds: the VM's speed drifts, so every method sees the same conditions

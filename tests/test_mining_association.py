@@ -91,8 +91,8 @@ def test_empty_frames_and_no_images():
     assert a.finish() == [] and len(a.camera) == 5 and len(a.leftovers) == 5
 
 
-@pytest.mark.parametrize("lk", [{}, dict(flow_side=100, lk_window=9, lk_levels=2, lk_iters=10, fb_check=False)],
-                         ids=["default", "cheap-lk"])
+@pytest.mark.parametrize("lk", [{}, dict(flow_side=200, lk_window=15, lk_levels=3, lk_iters=20, fb_check=True,
+                                            camera_refine="lm")], ids=["default", "full-lk"])
 def test_lk_points_and_camera_jerk(tmp_path, lk):
     # textured objects on a textured background that jumps (a UAV jerk) by 12 px in frame 12
     gt = make_video(tmp_path / "v", n_frames=24, size=(200, 150), objects=2, seed=3)
@@ -157,6 +157,47 @@ def test_flow_check_mask_limits_the_backward_pass():
     assert ok_all.all() and ok_none.all()
     np.testing.assert_allclose(q_all - pts, [[3, 2]] * 3, atol=0.2)
     np.testing.assert_array_equal(q_all, q_none)  # the forward pass is the same either way
+    # a slice checks only those points: the same verdicts as the equivalent mask
+    far = np.array([[40.0, 40.0], [80.0, 60.0], [400.0, 80.0]])  # the last one leaves the image
+    _, ok_slice = f.track(f.gray(img), f.gray(moved), pts, check=slice(1, None))
+    _, ok_mask = f.track(f.gray(img), f.gray(moved), pts, check=np.array([False, True, True]))
+    np.testing.assert_array_equal(ok_slice, ok_mask)
+    assert not f.track(f.gray(img), f.gray(moved), far, check=slice(0, 1))[1][2]
+
+
+def test_flow_downscale_by_halvings_equals_area():
+    """Area downscaling by exact halvings of the colour frame (fast) gives OpenCV's grey
+    INTER_AREA image up to rounding, for any frame size."""
+    import cv2
+
+    from tdatrack.mining.association import _Flow
+
+    rng = np.random.default_rng(2)
+    for w, h in ((640, 360), (1280, 720), (642, 362), (500, 281)):
+        img = cv2.GaussianBlur(rng.integers(0, 255, (h, w, 3)).astype(np.uint8), (0, 0), 1.5) // 2 + 80
+        f = _Flow(160)
+        g = f.gray(img)
+        s = 160 / w
+        ref = cv2.resize(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), (160, round(h * s)), interpolation=cv2.INTER_AREA)
+        assert g.shape == ref.shape and f.scale == pytest.approx(s)
+        assert np.abs(g.astype(int) - ref).max() <= 2
+
+
+def test_camera_least_squares_matches_opencv_refinement():
+    import cv2
+
+    from tdatrack.mining.association import _similarity_lsq
+
+    rng = np.random.default_rng(4)
+    src = rng.uniform(0, 640, (60, 2))
+    s, th = 1.04, 0.03
+    M = np.array([[s * np.cos(th), -s * np.sin(th), 7.0], [s * np.sin(th), s * np.cos(th), -4.0]])
+    dst = src @ M[:, :2].T + M[:, 2] + rng.normal(0, 0.3, src.shape)
+    L = _similarity_lsq(src, dst)
+    ref, _ = cv2.estimateAffinePartial2D(src, dst, method=cv2.LMEDS)  # LMEDS refines by LM on all inliers
+    np.testing.assert_allclose(L, ref, atol=1e-3)
+    np.testing.assert_allclose(L[:, :2], M[:, :2], atol=2e-3)
+    np.testing.assert_allclose(_similarity_lsq(src, src @ M[:, :2].T + M[:, 2]), M, atol=1e-9)  # exact data
 
 
 def test_block_kalman_equals_the_full_filter():

@@ -120,3 +120,19 @@ def test_mot_roundtrip(tmp_path):
     (tmp_path / "t.txt").write_text(text)
     back = read_mot(tmp_path / "t.txt")
     assert list(back) == [1] and back[1][0][0] == 0 and len(back[1]) == 12
+
+
+def test_a_sparse_trajectory_keeps_its_dense_part():
+    # frames 0, 20, 40 then 60..89 every frame: as a whole 33 of 90 frames observed (37 %) passes
+    # min_observed 0.3; frames 0, 30, 60 and 61..75 every other frame: 11 of 76 (14 %) fails,
+    # and its dense part (60..75, 9 of 16) is what survives, not nothing
+    box = lambda f: [100 + f, 50, 20, 20]  # noqa: E731
+    cfg = PostConfig(min_length=5, link_gap=0, extend=0, extrapolate=0, max_gap=60, split_sparse=True)
+    whole = postprocess([_track(1, [0, 20, 40] + list(range(60, 90)), box)], (400, 200), cfg)
+    assert len(whole) == 1 and whole[0].frames[0] == 0 and len(whole[0]) == 90
+    sparse = _track(2, [0, 30, 60] + list(range(61, 76, 2)), box)
+    out = postprocess([sparse], (400, 200), cfg)
+    assert len(out) == 1 and out[0].frames[0] == 60 and out[0].frames[-1] == 75
+    assert out[0].observed.sum() == 9
+    assert postprocess([sparse], (400, 200), PostConfig(min_length=5, link_gap=0, extend=0, extrapolate=0,
+                                                         max_gap=60)) == []  # the default drops it

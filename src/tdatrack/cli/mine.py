@@ -38,10 +38,11 @@ def register(sub) -> None:
     p.add_argument("--tiles", type=int, default=1, choices=[1, 2, 3],
                    help="yolox: also detect on a KxK grid of overlapping tiles, for small far objects (K+1 "
                         "squared-ish times slower; default 1: the whole frame only)")
-    p.add_argument("--association", default="tdatrack", choices=["tdatrack", "cheap-lk", "fast", "official"],
-                   help="tdatrack: Kalman + LK points + camera motion + post-processing; cheap-lk: the same with a "
-                        "cheaper LK pass (320 px, 9x9 windows, no backward check of the track points); fast: without "
-                        "the LK points and camera motion; official: the reference recipe (IoU ByteTrack, Kalman unused, "
+    p.add_argument("--association", default="tdatrack", choices=["tdatrack", "full-lk", "fast", "official"],
+                   help="tdatrack: Kalman + LK points + camera motion + post-processing (LK on 160-px frames); "
+                        "full-lk: the same with the LK pass at 640 px, 15x15 windows, every point checked "
+                        "forward-backward (the shipped models' mining; 4-5x slower); fast: without the LK points "
+                        "and camera motion; official: the reference recipe (IoU ByteTrack, Kalman unused, "
                         "no post-processing)")
     p.add_argument("--min-length", type=int, default=10, help="shortest trajectory kept, in frames (default 10)")
     p.add_argument("--max-gap", type=int, default=60,
@@ -51,7 +52,8 @@ def register(sub) -> None:
                         "missed them (default 10; 0: off)")
     p.add_argument("--legacy-post", action="store_true",
                    help="post-processing as the shipped models were mined: gaps interpolated, ends extrapolated "
-                        "and tracks smoothed in image coordinates instead of camera-stabilised ones")
+                        "and tracks smoothed in image coordinates instead of camera-stabilised ones, tracklets "
+                        "linked with the narrower gate they were mined with")
     p.add_argument("--no-crops", action="store_true", help="tracks, index and report only")
     p.add_argument("--save-detections", action="store_true",
                    help="also write OUT/detections/<video>/<frame>.txt (re-associate later with --detector precomputed)")

@@ -14,10 +14,12 @@ read):
   background points; its change from the previous frame moves every track before matching —
   a UAV's jerks move the whole image;
 * the fine cue in the spirit of NetTrack's points: a grid of points inside each track, carried
-  by pyramidal Lucas–Kanade (forward–backward checked) from frame to frame, and the fraction of
-  them inside a detection (times an area-ratio term) mixed into the similarity. CoTracker is
-  replaced by OpenCV's LK: no weights. Background and track points share one LK pass a frame
-  (OpenCV's Python binding cannot take prebuilt pyramids, so each call rebuilds them).
+  by pyramidal Lucas–Kanade from frame to frame (kept where they move with their track's
+  median), and the fraction of them inside a detection (times an area-ratio term) mixed into
+  the similarity. CoTracker is replaced by OpenCV's LK: no weights. Background and track
+  points share one LK pass a frame, on a 160-px copy of the frame; only the background points
+  get the backward pass (OpenCV's Python binding cannot take prebuilt pyramids, so each call
+  rebuilds them).
 
 All tracks live in arrays (structure of arrays): the Kalman steps, IoUs and point tests are a
 few numpy calls per frame whatever the number of tracks.
@@ -53,14 +55,18 @@ class AssociationConfig:
     camera_motion: bool = True  # LK background flow → similarity transform of all tracks
     point_weight: float = 0.5  # similarity = (1-w) IoU + w points, for tracks with points
     grid: int = 3  # points per side inside each track (NetTrack: 3x3)
-    flow_side: int = 640  # LK runs on frames downscaled to this longest side
-    lk_window: int = 15  # LK window side (pixels of the downscaled frame)
-    lk_levels: int = 3  # pyramid levels above the base
-    lk_iters: int = 20  # iterations per level
+    # LK on frames downscaled to 160 px, 9x9 windows, 2 pyramid levels: on the mining benchmark
+    # (40 scenes) as good as 640 px / 15x15 / 3 levels with both checks, at a tenth of the cost
+    flow_side: int = 160  # LK runs on frames downscaled to this longest side
+    lk_window: int = 9  # LK window side (pixels of the downscaled frame)
+    lk_levels: int = 2  # pyramid levels above the base
+    lk_iters: int = 10  # iterations per level
     lk_min_eig: float = 1e-4  # LK's minimum-eigenvalue test (flat, textureless windows fail it)
-    fb_check: bool = True  # forward-backward check of the tracks' points (else: a track consensus)
+    flow_resize: str = "area"  # downscaling of the colour frame for LK: area (averages) or linear (samples)
+    camera_refine: str = "ls"  # RANSAC's model refit by least squares on its inliers, or "lm": OpenCV's Levenberg–Marquardt (10x slower, the same tracks)
+    fb_check: bool = False  # forward-backward check of the tracks' points (else: a track consensus)
     camera_fb_check: bool = True  # the same for the background points (else: RANSAC alone)
-    camera_grid: tuple[int, int] = (12, 8)  # background points across x, y
+    camera_grid: tuple[int, int] = (8, 6)  # background points across x, y (full-lk: 12 x 8, no better)
     std_pos: float = 1 / 20  # KF noise weights (ByteTrack's)
     std_vel: float = 1 / 160
 
@@ -74,11 +80,12 @@ class AssociationConfig:
                    duplicate_iou=0.85, use_kalman=False, use_points=False, camera_motion=False)
 
     @classmethod
-    def cheap_lk(cls) -> "AssociationConfig":
-        """Ours with a cheaper LK pass: frames at 320 px, 9x9 windows, 2 levels, 10 iterations,
-        the tracks' points judged by their track's consensus instead of a backward pass
-        (the background points keep it: the camera estimate needs it). 2.1-2.4x faster."""
-        return cls(flow_side=320, lk_window=9, lk_levels=2, lk_iters=10, fb_check=False)
+    def full_lk(cls) -> "AssociationConfig":
+        """The LK pass at 640 px, 15x15 windows, 3 levels, 20 iterations, every point checked
+        forward-backward, OpenCV's LM camera refinement: the former default, which the
+        shipped models were mined with (4-5x slower, no better on the mining benchmark)."""
+        return cls(flow_side=640, lk_window=15, lk_levels=3, lk_iters=20, fb_check=True, camera_refine="lm",
+                   camera_grid=(12, 8))
 
     @classmethod
     def preset(cls, name: str) -> "AssociationConfig":
@@ -88,11 +95,11 @@ class AssociationConfig:
             return cls(use_points=False, camera_motion=False)
         if name == "official":
             return cls.official()
-        if name == "cheap-lk":
-            return cls.cheap_lk()
+        if name == "full-lk":
+            return cls.full_lk()
         from ..errors import TdaError
 
-        raise TdaError(f"--association must be tdatrack, cheap-lk, fast or official, got {name!r}")
+        raise TdaError(f"--association must be tdatrack, full-lk, fast or official, got {name!r}")
 
 
 @dataclass
@@ -164,10 +171,12 @@ class _Flow:
     """Pyramidal LK on a downscaled, brightness-normalised grey frame (night frames are dark:
     a gain keeps LK's eigenvalue test from rejecting every point)."""
 
-    def __init__(self, side: int, window: int = 15, levels: int = 3, iters: int = 20, min_eig: float = 1e-4):
+    def __init__(self, side: int, window: int = 15, levels: int = 3, iters: int = 20, min_eig: float = 1e-4,
+                 interp: str = "area"):
         import cv2
 
         self.cv2, self.side = cv2, side
+        self.interp = {"area": cv2.INTER_AREA, "linear": cv2.INTER_LINEAR}[interp]
         self.scale = 1.0
         self.lk = dict(winSize=(window, window), maxLevel=levels,
                        criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, iters, 0.03),
@@ -175,13 +184,23 @@ class _Flow:
 
     def gray(self, image: np.ndarray) -> np.ndarray:
         cv2 = self.cv2
-        g = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
-        h, w = g.shape
+        h, w = image.shape[:2]
         self.scale = min(1.0, self.side / max(h, w))
-        if self.scale < 1:
-            g = cv2.resize(g, (max(1, round(w * self.scale)), max(1, round(h * self.scale))),
-                           interpolation=cv2.INTER_AREA)
-        m = float(g.mean())
+        size = (max(1, round(w * self.scale)), max(1, round(h * self.scale)))
+        # area: grey first (averaging one channel is cheaper); linear samples, so the colour
+        # frame is shrunk first and 1/scale² fewer pixels are converted
+        g = image
+        if self.scale < 1 and self.interp == cv2.INTER_AREA:
+            # exact halvings first: linear at scale 1/2 is the 2x2 average (area's own result,
+            # up to rounding) and runs on the colour frame 2-3x faster than grey + area
+            while g.shape[1] >= 2 * size[0] and g.shape[0] >= 2 * size[1] and g.shape[1] % 2 == 0 and g.shape[0] % 2 == 0:
+                g = cv2.resize(g, (g.shape[1] // 2, g.shape[0] // 2), interpolation=cv2.INTER_LINEAR)
+        elif self.scale < 1:
+            g = cv2.resize(g, size, interpolation=cv2.INTER_LINEAR)
+        g = cv2.cvtColor(g, cv2.COLOR_BGR2GRAY) if g.ndim == 3 else g
+        if g.shape[::-1] != size:
+            g = cv2.resize(g, size, interpolation=self.interp)
+        m = cv2.mean(g)[0]  # numpy's uint8 mean is 10x slower
         if m < 60:
             g = cv2.convertScaleAbs(g, alpha=min(8.0, 90.0 / max(m, 1.0)))
         return g
@@ -189,8 +208,9 @@ class _Flow:
     def track(self, prev: np.ndarray, cur: np.ndarray, pts: np.ndarray, check=True):
         """Points (K, 2) in full-resolution pixels → new points and a validity mask.
 
-        ``check``: True, False or a (K,) mask of the points to verify by the forward–backward
-        test (error ≤ 1 px); the others keep LK's own status (RANSAC or a consensus judges them)."""
+        ``check``: True, False, a (K,) mask or a slice of the points to verify by the
+        forward–backward test (error ≤ 1 px); the others keep LK's own status (RANSAC or a
+        consensus judges them)."""
         if len(pts) == 0:
             return pts, np.zeros(0, bool)
         cv2, s = self.cv2, self.scale
@@ -199,11 +219,27 @@ class _Flow:
         h, w = cur.shape
         q = p1.reshape(-1, 2)
         ok = (st1.ravel() == 1) & (q[:, 0] >= 0) & (q[:, 1] >= 0) & (q[:, 0] < w) & (q[:, 1] < h)
-        sel = np.broadcast_to(np.asarray(check, bool), ok.shape) & ok
+        if isinstance(check, slice):
+            sel = np.zeros_like(ok)
+            sel[check] = ok[check]
+        else:
+            sel = np.broadcast_to(np.asarray(check, bool), ok.shape) & ok
         if sel.any():
             p0b, st2, _ = cv2.calcOpticalFlowPyrLK(cur, prev, p1[sel], None, **self.lk)
             ok[sel] = (st2.ravel() == 1) & (np.linalg.norm((p0b - p0[sel]).reshape(-1, 2), axis=1) < 1.0)
         return q / s, ok
+
+
+def _similarity_lsq(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Least-squares similarity (rotation, uniform scale, translation) src → dst, as 2x3: the
+    closed form of Umeyama without reflection — what LM converges to, in a few array ops."""
+    ms, md = src.mean(0), dst.mean(0)
+    a, b = src - ms, dst - md
+    ax, ay, bx, by = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
+    den = max(ax @ ax + ay @ ay, 1e-12)
+    c = (ax @ bx + ay @ by) / den  # s cos θ
+    d = (ax @ by - ay @ bx) / den  # s sin θ
+    return np.array([[c, -d, md[0] - c * ms[0] + d * ms[1]], [d, c, md[1] - d * ms[0] - c * ms[1]]])
 
 
 # ----------------------------------------------------------------------------- the associator
@@ -230,7 +266,7 @@ class Associator:
         self.pvalid = np.zeros((0, self.npts), bool)
         u = (np.arange(g) + 0.5) / g * 0.7 + 0.15  # interior grid: 15 %..85 % of the box
         self._grid = np.stack(np.meshgrid(u, u), -1).reshape(-1, 2)
-        self.flow = _Flow(c.flow_side, c.lk_window, c.lk_levels, c.lk_iters, c.lk_min_eig) if (c.use_points or c.camera_motion) else None
+        self.flow = _Flow(c.flow_side, c.lk_window, c.lk_levels, c.lk_iters, c.lk_min_eig, c.flow_resize) if (c.use_points or c.camera_motion) else None
         self._prev_gray = None
         self._bg_grid = None  # ((downscaled shape, scale), the camera's background grid)
         self._last_M = None  # the previous frame's camera transform
@@ -318,11 +354,13 @@ class Associator:
         if ok.sum() < 8:
             return None
         s = self.flow.scale
-        M, inl = self.flow.cv2.estimateAffinePartial2D(pts[ok], q[ok], method=self.flow.cv2.RANSAC,
-                                                       ransacReprojThreshold=2.0 / s)
+        src, dst = pts[ok], q[ok]
+        lm = self.cfg.camera_refine == "lm"
+        M, inl = self.flow.cv2.estimateAffinePartial2D(src, dst, method=self.flow.cv2.RANSAC,
+                                                       ransacReprojThreshold=2.0 / s, refineIters=10 if lm else 0)
         if M is None or inl is None or inl.sum() < max(8, 0.4 * ok.sum()):
             return None
-        return M
+        return M if lm else _similarity_lsq(src[inl.ravel() == 1], dst[inl.ravel() == 1])
 
     def _consensus(self, old: np.ndarray, new: np.ndarray, valid: np.ndarray) -> np.ndarray:
         """Without the forward-backward check: a track's point is kept when its motion agrees
@@ -351,7 +389,8 @@ class Associator:
             return
         m = self.mean
         d = m[:, :2] @ (M[:, :2] - M_prev[:, :2]).T + (M[:, 2] - M_prev[:, 2])
-        ratio = float(np.sqrt(abs(np.linalg.det(M[:, :2])) / max(abs(np.linalg.det(M_prev[:, :2])), 1e-9)))
+        det, det_prev = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0], M_prev[0, 0] * M_prev[1, 1] - M_prev[0, 1] * M_prev[1, 0]
+        ratio = float(np.sqrt(abs(det) / max(abs(det_prev), 1e-9)))
         m[:, :2] += d
         m[:, 4:6] += d
         m[:, 2:4] *= ratio
@@ -418,7 +457,12 @@ class Associator:
                 flat = self.pts.reshape(-1, 2)
             nb = len(bg)
             pts = bg if flat is None else np.concatenate([bg, flat[live]])
-            check = np.r_[np.full(nb, c.camera_fb_check), np.full(len(pts) - nb, c.fb_check)]
+            if c.camera_fb_check == c.fb_check:
+                check = c.fb_check
+            elif c.camera_fb_check:
+                check = slice(0, nb)
+            else:
+                check = slice(nb, None)
             q, ok = self.flow.track(self._prev_gray, gray, pts, check=check)
             if c.camera_motion:
                 M = self._fit_camera(bg, q[:nb], ok[:nb])

@@ -35,8 +35,12 @@ class PostConfig:
     max_gap: int = 60  # gaps up to this are interpolated, longer ones stay holes (= link_gap: what linking bridged)
     interpolate: bool = True  # False: keep only the matched frames
     link_gap: int = 60  # max frames between tracklets joined by linking (0: no linking)
-    link_distance: float = 1.0  # gate, in object sizes, at a 0-frame gap...
-    link_growth: float = 0.05  # ...growing by this many sizes per frame of gap
+    # gate, in object sizes, at a 0-frame gap, growing by link_growth sizes per frame of gap: a
+    # box half-hidden by the occluder at either end of a gap moves its centre by up to a size
+    # (the shipped models' mining, --legacy-post: 1.0 + 0.05 a frame, which broke targets in two
+    # at occlusions)
+    link_distance: float = 1.5
+    link_growth: float = 0.1
     extend: int = 30  # frames a trajectory end may grow by with detections no track took (0: off)
     extend_iou: float = 0.5  # gate against the constant-velocity extrapolation
     extend_gap: int = 3  # missed frames tolerated while extending
@@ -51,6 +55,10 @@ class PostConfig:
     aspect: tuple[float, float] = (1 / 6, 6.0)  # w/h limits (NetTrack's demo filter)
     min_mean_score: float = 0.0
     stabilise: bool = True  # interpolate, extrapolate and smooth in camera-stabilised coordinates (when known)
+    # a trajectory under min_observed is split at its longest gap and its dense parts kept, instead
+    # of dropped whole (a sparse link can cost a target its trajectory). Off by default: on the
+    # mining benchmark it adds 1 point of target coverage for 4 points of MOTA (more clutter kept)
+    split_sparse: bool = False
 
     @classmethod
     def none(cls) -> "PostConfig":
@@ -300,13 +308,51 @@ def _camera_states(st: np.ndarray, cams: np.ndarray, inverse: bool) -> np.ndarra
     return out
 
 
+def _trajectory(frames, boxes, scores, label, cfg: PostConfig, image_size, num_frames, cams):
+    """One track's observed frames → a Trajectory, or why not: "short" or "sparse" (too few of its
+    frames observed), "filtered" (score). ``cams``: stabilise with these camera transforms."""
+    W, H = image_size
+    state = np.concatenate([boxes[:, :2] + boxes[:, 2:] / 2, np.log(boxes[:, 2:]), scores[:, None]], 1)
+    if cams is not None:  # gaps and ends follow the world, not the image: the camera moves meanwhile
+        state[:, :4] = _camera_states(state[:, :4], cams[frames], inverse=True)
+    if cfg.interpolate:
+        full, st, observed = _fill(frames, state, cfg.max_gap)
+    else:
+        full, st, observed = frames, state, np.ones(len(frames), bool)
+    inner = (full[0], full[-1])
+    full, st, observed = extrapolate_ends(full, st, observed, cfg.extrapolate, image_size, num_frames, cams=cams)
+    runs = np.split(np.arange(len(full)), np.flatnonzero(np.diff(full) > 1) + 1)
+    for r in runs:  # smooth each contiguous run, never across a hole
+        st[r, :4] = _gauss_smooth(st[r, :4], cfg.smooth_sigma)
+    if cams is not None:
+        st[:, :4] = _camera_states(st[:, :4], cams[full], inverse=False)
+    w, h = np.exp(st[:, 2]), np.exp(st[:, 3])
+    x1, y1 = np.clip(st[:, 0] - w / 2, 0, W), np.clip(st[:, 1] - h / 2, 0, H)
+    x2, y2 = np.clip(st[:, 0] + w / 2, 0, W), np.clip(st[:, 1] + h / 2, 0, H)
+    bw, bh = x2 - x1, y2 - y1
+    area = bw * bh
+    with np.errstate(divide="ignore", invalid="ignore"):
+        aspect = bw / bh
+    good = (bw > 0) & (bh > 0) & (area >= cfg.min_area) & (area <= cfg.max_area_frac * W * H) \
+        & (aspect >= cfg.aspect[0]) & (aspect <= cfg.aspect[1])
+    # length and observed fraction without the extrapolated ends: they only add to kept tracks
+    core = good & (full >= inner[0]) & (full <= inner[1])
+    if core.sum() < max(cfg.min_length, 1):
+        return "short"
+    if not observed[core].any() or observed[core].sum() < cfg.min_observed * core.sum():
+        return "sparse"
+    sc = st[good, 4]
+    if sc[observed[good]].mean() < cfg.min_mean_score:
+        return "filtered"
+    return Trajectory(0, full[good], np.stack([x1, y1, bw, bh], 1)[good], sc, observed[good], label)
+
+
 def postprocess(raw: list[RawTrack], image_size: tuple[int, int], cfg: PostConfig | None = None,
                 camera=None, leftovers=None, num_frames: int | None = None) -> list[Trajectory]:
     """``image_size`` is (width, height); ``camera`` and ``leftovers`` come from the associator
     (its cumulative camera transforms and the detections no track took); ``num_frames`` bounds
     the extrapolation of trajectory ends (default: the length of ``leftovers`` when given)."""
     cfg = cfg or PostConfig()
-    W, H = image_size
     if num_frames is None and leftovers:
         num_frames = len(leftovers)
     out: list[Trajectory] = []
@@ -321,42 +367,17 @@ def postprocess(raw: list[RawTrack], image_size: tuple[int, int], cfg: PostConfi
         scores = np.asarray(tr.scores, np.float64)[order]
         ok = np.isfinite(boxes).all(1) & (boxes[:, 2] > 0) & (boxes[:, 3] > 0)
         frames, boxes, scores = frames[ok], boxes[ok], scores[ok]
-        if not len(frames):
-            continue
-        state = np.concatenate([boxes[:, :2] + boxes[:, 2:] / 2, np.log(boxes[:, 2:]), scores[:, None]], 1)
-        if stable:  # gaps and ends follow the world, not the image: the camera moves meanwhile
-            state[:, :4] = _camera_states(state[:, :4], cams[frames], inverse=True)
-        if cfg.interpolate:
-            full, st, observed = _fill(frames, state, cfg.max_gap)
-        else:
-            full, st, observed = frames, state, np.ones(len(frames), bool)
-        inner = (full[0], full[-1])
-        full, st, observed = extrapolate_ends(full, st, observed, cfg.extrapolate, image_size, num_frames,
-                                              cams=cams if stable else None)
-        runs = np.split(np.arange(len(full)), np.flatnonzero(np.diff(full) > 1) + 1)
-        for r in runs:  # smooth each contiguous run, never across a hole
-            st[r, :4] = _gauss_smooth(st[r, :4], cfg.smooth_sigma)
-        if stable:
-            st[:, :4] = _camera_states(st[:, :4], cams[full], inverse=False)
-        w, h = np.exp(st[:, 2]), np.exp(st[:, 3])
-        x1, y1 = np.clip(st[:, 0] - w / 2, 0, W), np.clip(st[:, 1] - h / 2, 0, H)
-        x2, y2 = np.clip(st[:, 0] + w / 2, 0, W), np.clip(st[:, 1] + h / 2, 0, H)
-        bw, bh = x2 - x1, y2 - y1
-        area = bw * bh
-        with np.errstate(divide="ignore", invalid="ignore"):
-            aspect = bw / bh
-        good = (bw > 0) & (bh > 0) & (area >= cfg.min_area) & (area <= cfg.max_area_frac * W * H) \
-            & (aspect >= cfg.aspect[0]) & (aspect <= cfg.aspect[1])
-        # length and observed fraction without the extrapolated ends: they only add to kept tracks
-        core = good & (full >= inner[0]) & (full <= inner[1])
-        if core.sum() < max(cfg.min_length, 1):
-            continue
-        if not observed[core].any() or observed[core].sum() < cfg.min_observed * core.sum():
-            continue
-        sc = st[good, 4]
-        if sc[observed[good]].mean() < cfg.min_mean_score:
-            continue
-        out.append(Trajectory(0, full[good], np.stack([x1, y1, bw, bh], 1)[good], sc, observed[good], tr.label))
+        pieces = [(frames, boxes, scores)] if len(frames) else []
+        while pieces:
+            f, b, sc = pieces.pop()
+            traj = _trajectory(f, b, sc, tr.label, cfg, image_size, num_frames, cams if stable else None)
+            if traj == "sparse" and cfg.split_sparse and len(f) > 1:
+                # too few detections for its span as a whole (linking chained sparse pieces):
+                # split at the longest gap and keep whichever parts are dense enough
+                k = int(np.argmax(np.diff(f))) + 1
+                pieces += [(f[:k], b[:k], sc[:k]), (f[k:], b[k:], sc[k:])]
+            elif isinstance(traj, Trajectory):
+                out.append(traj)
     out.sort(key=lambda t: (int(t.frames[0]), -len(t)))
     for i, t in enumerate(out, 1):
         t.track_id = i
