@@ -16,10 +16,11 @@ Detectors:
 
 Methods: per-frame detections (no association), the official recipe (IoU-only ByteTrack,
 Kalman unused, no post-processing), ours (Kalman + LK points + camera motion + post-processing),
-ours without post-processing, without the LK cues, with the full-resolution LK pass, and the
-association and post-processing the shipped models were mined with. Metrics: MOTA and IDF1 (motmetrics, IoU ≥ 0.5), ID switches, and the
-acceptance number: for every GT object visible in ≥ 20 frames, the best single trajectory's
-coverage — the fraction of the object's visible frames it covers at IoU ≥ 0.5.
+ours without post-processing, without the LK cues, with the full-resolution LK pass, with
+sparse chains split, and the association and post-processing the shipped models were mined
+with. Metrics: MOTA and IDF1 (motmetrics, IoU ≥ 0.5), ID switches, and the acceptance number:
+for every GT object visible in ≥ 20 frames, the best single trajectory's coverage — the
+fraction of the object's visible frames it covers at IoU ≥ 0.5.
 
     pip install motmetrics                 # the benchmark's only extra dependency
     python benchmarks/mining.py            # prints the table, writes benchmarks/mining.md
@@ -183,7 +184,7 @@ def evaluate(gt: np.ndarray, trajs) -> dict:
 
 def methods():
     ours = AssociationConfig()
-    shipped = PostConfig(max_gap=20, extrapolate=0, stabilise=False, link_distance=1.0, link_growth=0.05)
+    shipped = PostConfig.legacy(max_gap=20, extrapolate=0)
     return {
         "per-frame detections (no association)": None,
         "official recipe (IoU ByteTrack, Kalman unused)": (AssociationConfig.official(), PostConfig.none(), False),

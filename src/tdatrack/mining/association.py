@@ -70,6 +70,14 @@ class AssociationConfig:
     std_pos: float = 1 / 20  # KF noise weights (ByteTrack's)
     std_vel: float = 1 / 160
 
+    def __post_init__(self):
+        from ..errors import TdaError
+
+        if self.flow_resize not in ("area", "linear"):
+            raise TdaError(f"flow_resize must be area or linear, got {self.flow_resize!r}")
+        if self.camera_refine not in ("ls", "lm"):
+            raise TdaError(f"camera_refine must be ls or lm, got {self.camera_refine!r}")
+
     @classmethod
     def official(cls) -> "AssociationConfig":
         """The official recipe (spec §6.2, coarse tracker): IoU-only ByteTrack, track_thresh 0.4,
@@ -360,7 +368,10 @@ class Associator:
                                                        ransacReprojThreshold=2.0 / s, refineIters=10 if lm else 0)
         if M is None or inl is None or inl.sum() < max(8, 0.4 * ok.sum()):
             return None
-        return M if lm else _similarity_lsq(src[inl.ravel() == 1], dst[inl.ravel() == 1])
+        if lm:
+            return M
+        inl = inl.ravel().astype(bool)
+        return _similarity_lsq(src[inl], dst[inl])
 
     def _consensus(self, old: np.ndarray, new: np.ndarray, valid: np.ndarray) -> np.ndarray:
         """Without the forward-backward check: a track's point is kept when its motion agrees

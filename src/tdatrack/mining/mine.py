@@ -315,11 +315,11 @@ def mine_video(video: VideoInput, opts: MineOptions, out: Path, detector=None, o
     n_hint = len(frames)
     associator = Associator(AssociationConfig.preset(opts.association))
     official = opts.association == "official"
-    post = PostConfig.none() if official else PostConfig(min_length=opts.min_length, max_gap=opts.max_gap,
-                                                         extrapolate=opts.extrapolate,
-                                                         stabilise=not opts.legacy_post,
-                                                         **(dict(link_distance=1.0, link_growth=0.05)
-                                                            if opts.legacy_post else {}))
+    kept = dict(min_length=opts.min_length, max_gap=opts.max_gap, extrapolate=opts.extrapolate)
+    if official:
+        post = PostConfig.none()
+    else:
+        post = PostConfig.legacy(**kept) if opts.legacy_post else PostConfig(**kept)
     det_dir = _fresh_dir(out / "detections" / f".{video.name}.partial") if opts.save_detections else None
     t_det = t_assoc = 0.0
     n_frames = n_dets = with_dets = 0

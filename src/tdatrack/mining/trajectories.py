@@ -61,6 +61,12 @@ class PostConfig:
     split_sparse: bool = False
 
     @classmethod
+    def legacy(cls, **overrides) -> "PostConfig":
+        """What the shipped models were mined with (``--legacy-post``): image coordinates and the
+        narrower linking gate; ``overrides`` set the rest (their mining: max_gap=20, extrapolate=0)."""
+        return cls(**{"stabilise": False, "link_distance": 1.0, "link_growth": 0.05, **overrides})
+
+    @classmethod
     def none(cls) -> "PostConfig":
         """No post-processing at all (the official recipe): every matched frame kept as is."""
         return cls(min_length=1, min_observed=0.0, interpolate=False, link_gap=0, extend=0, extrapolate=0,
