@@ -78,6 +78,30 @@ def time_association(images, dets, cfg, use_images):
     return len(dets) / (t1 - t0), (t2 - t1) * 1000
 
 
+def stage_times(images, dets, cfg):
+    """Per-frame µs of the grey frame (OpenCV), the LK pass (OpenCV + its numpy) and the rest."""
+    a = Associator(cfg)
+    acc = {"grey frame": 0.0, "LK pass": 0.0}
+    gray, track = a.flow.gray, a.flow.track
+
+    def timed(key, f):
+        def g(*x, **k):
+            t = time.perf_counter()
+            r = f(*x, **k)
+            acc[key] += time.perf_counter() - t
+            return r
+        return g
+
+    a.flow.gray, a.flow.track = timed("grey frame", gray), timed("LK pass", track)
+    t0 = time.perf_counter()
+    for img, d in zip(images, dets):
+        a.update(d, img)
+    total = time.perf_counter() - t0
+    out = {k: v / len(dets) * 1e6 for k, v in acc.items()}
+    out["matching, Kalman, camera fit, bookkeeping"] = (total - sum(acc.values())) / len(dets) * 1e6
+    return out
+
+
 def time_detector(det, image, n=5):
     det.detect(image)  # warm-up
     t0 = time.perf_counter()
@@ -143,7 +167,11 @@ def main(argv=None):
                                                                                  camera_motion=False), False),
             ("ours, full LK (--association full-lk: the shipped models' mining)", AssociationConfig.full_lk(), True),
             ("ours (--association tdatrack: LK points + camera motion)", AssociationConfig(), True),
+            ("ours + backward LK check of the background points (camera_fb_check=True)",
+             AssociationConfig(camera_fb_check=True), True),
             ("official recipe (IoU ByteTrack)", AssociationConfig.official(), False)]
+    for _, cfg, use in rows:  # warm-up: numba compiles its kernels once per machine (cached after)
+        time_association(images[:30], dets[:30], cfg, use)
     # interleaved rounds: the VM's speed drifts, so every method sees the same conditions
     res = {name: [] for name, _, _ in rows}
     for _ in range(args.rounds):
@@ -154,6 +182,8 @@ def main(argv=None):
         post_ms = np.median([r[1] for r in res[name]])
         print(f"  {name}: {np.median(fps):,.0f} frames/s (rounds {fps[0]:,.0f}–{fps[-1]:,.0f}); "
               f"post-processing {post_ms:.0f} ms for the whole video")
+    stages = stage_times(images, dets, AssociationConfig())
+    print("  where a frame's time goes (ours): " + ", ".join(f"{k} {v:.0f} µs" for k, v in stages.items()))
 
     shared = Path(os.environ.get("TDATRACK_SHARED", HERE.parent.parent / "shared"))
     onnx = shared / "models" / "yolox-nano" / "yolox_nano.onnx"

@@ -122,15 +122,15 @@ def test_lk_points_and_camera_jerk(tmp_path, lk):
 def test_point_consensus_is_the_median_rule():
     """Without the forward-backward test a point survives when its motion is within
     max(1.5 px, 10 % of the track's size) of its track's median motion (valid points only)."""
+    from tdatrack.mining.association_kernels import consensus
+
     rng = np.random.default_rng(0)
-    a = Associator(AssociationConfig(fb_check=False))
     old = rng.normal(size=(6, 9, 2)) * 5
     d = rng.normal(size=(6, 9, 2)) * 2
     valid = rng.random((6, 9)) > 0.3
     valid[0] = False  # a track without live points
     valid[1] = [True] + [False] * 8  # one point: its own median
-    a._pred = np.tile([0.0, 0.0, 20.0, 20.0], (6, 1))
-    got = a._consensus(old, old + d, valid)
+    got = consensus(old, old + d, valid, np.tile([0.0, 0.0, 20.0, 20.0], (6, 1)))
     for i in range(6):
         v = np.flatnonzero(valid[i])
         if not len(v):
@@ -166,7 +166,7 @@ def test_flow_check_mask_limits_the_backward_pass():
 
 
 def test_flow_downscale_by_halvings_equals_area():
-    """Area downscaling by exact halvings of the colour frame (fast) gives OpenCV's grey
+    """Area downscaling by exact halvings of the grey frame (fast) gives OpenCV's grey
     INTER_AREA image up to rounding, for any frame size."""
     import cv2
 
@@ -186,7 +186,7 @@ def test_flow_downscale_by_halvings_equals_area():
 def test_camera_least_squares_matches_opencv_refinement():
     import cv2
 
-    from tdatrack.mining.association import _similarity_lsq
+    from tdatrack.mining.association_kernels import similarity_lsq as _similarity_lsq
 
     rng = np.random.default_rng(4)
     src = rng.uniform(0, 640, (60, 2))
@@ -202,6 +202,8 @@ def test_camera_least_squares_matches_opencv_refinement():
 
 def test_block_kalman_equals_the_full_filter():
     """The per-coordinate 2x2 covariance blocks give the textbook 8x8 constant-velocity filter."""
+    from tdatrack.mining.association_kernels import kf_update
+
     c = AssociationConfig()
     a = Associator(c)
     rng = np.random.default_rng(4)
@@ -221,7 +223,7 @@ def test_block_kalman_equals_the_full_filter():
         P = F @ P @ F.T + np.diag(np.concatenate([(c.std_pos * wh) ** 2, (c.std_vel * wh) ** 2]))
         z = x[:4] + rng.normal(0, 2, 4)
         score = 0.3 + 0.1 * t
-        a._update(np.array([0]), z[None], np.array([score]))
+        kf_update(a.mean, a.cov, np.array([0]), z[None], np.array([score]), c.std_pos)
         R = np.diag((c.std_pos * z[[2, 3, 2, 3]]) ** 2 * (1.5 - score))
         K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
         x = x + K @ (z - H @ x)
@@ -231,3 +233,49 @@ def test_block_kalman_equals_the_full_filter():
         for i in range(4):
             full[i, i], full[i, i + 4], full[i + 4, i], full[i + 4, i + 4] = a.cov[0, i, [0, 1, 1, 2]]
         np.testing.assert_allclose(full, P, rtol=1e-10, atol=1e-10)
+
+
+def test_assignment_is_the_optimal_matching_with_a_cost_limit():
+    """Against brute force over every partial matching: the total of matched costs plus
+    limit/2 per unmatched row and column is minimal, and no pair at or above the limit."""
+    import itertools
+
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        n, m = rng.integers(1, 5, 2)
+        cost = rng.uniform(0, 1, (n, m))
+        if rng.random() < 0.3:
+            cost = np.round(cost, 1)  # ties
+        lim = rng.uniform(0.2, 1.0)
+        best = lim / 2 * (n + m)
+        for k in range(1, min(n, m) + 1):
+            for rows in itertools.combinations(range(n), k):
+                for cols in itertools.permutations(range(m), k):
+                    c = cost[list(rows), list(cols)]
+                    if (c < lim).all():
+                        best = min(best, c.sum() + lim / 2 * (n + m - 2 * k))
+        mt, ur, uc = linear_assignment(cost, lim)
+        got = cost[mt[:, 0], mt[:, 1]].sum() + lim / 2 * (n + m - 2 * len(mt))
+        assert got == pytest.approx(best, abs=1e-12)
+        assert (cost[mt[:, 0], mt[:, 1]] < lim).all()
+        assert sorted([*mt[:, 0], *ur]) == list(range(n)) and sorted([*mt[:, 1], *uc]) == list(range(m))
+    m_, ur, uc = linear_assignment(np.ones((3, 5)), 0.5)  # nothing affordable
+    assert len(m_) == 0 and ur.tolist() == [0, 1, 2] and uc.tolist() == [0, 1, 2, 3, 4]
+
+
+def test_similarity_is_iou_mixed_with_the_point_cue():
+    """IoU against hand-computed values, then the point cue on a track with 4 of 9 live points."""
+    from tdatrack.mining.association_kernels import iou, similarity
+
+    a = np.array([[0.0, 0.0, 10.0, 10.0], [5.0, 5.0, 10.0, 10.0]])
+    b = np.array([[0.0, 0.0, 10.0, 10.0], [5.0, 0.0, 10.0, 10.0], [20.0, 20.0, 5.0, 5.0]])
+    np.testing.assert_allclose(iou(a, b), [[1, 50 / 150, 0], [25 / 175, 50 / 150, 0]])
+    pts = np.zeros((2, 9, 2))
+    pts[0, :4] = [[1, 1], [9, 9], [6, 1], [10, 10]]  # all inside box 0 (edges count), 3 inside box 1
+    valid = np.zeros((2, 9), bool)
+    valid[0, :4] = True
+    valid[1, :2] = True  # two live points: too few, IoU alone
+    sim = similarity(a, b, pts, valid, 0.5)
+    np.testing.assert_allclose(sim[1], iou(a, b)[1])
+    area = np.sqrt(25 / 100)
+    np.testing.assert_allclose(sim[0], [0.5 * 1 + 0.5 * 1.0, 0.5 * (50 / 150) + 0.5 * 3 / 4, 0.5 * 0 + 0.5 * 0 * area])

@@ -17,12 +17,14 @@ read):
   by pyramidal Lucas–Kanade from frame to frame (kept where they move with their track's
   median), and the fraction of them inside a detection (times an area-ratio term) mixed into
   the similarity. CoTracker is replaced by OpenCV's LK: no weights. Background and track
-  points share one LK pass a frame, on a 160-px copy of the frame; only the background points
-  get the backward pass (OpenCV's Python binding cannot take prebuilt pyramids, so each call
-  rebuilds them).
+  points share one forward LK call a frame, on a 160-px copy of the frame (OpenCV's Python
+  binding cannot take prebuilt pyramids, so a backward check costs a second pyramid build: it
+  is off by default, RANSAC judges the background points and a consensus the track points).
 
-All tracks live in arrays (structure of arrays): the Kalman steps, IoUs and point tests are a
-few numpy calls per frame whatever the number of tracks.
+All tracks live in arrays (structure of arrays); the per-frame arithmetic on them — Kalman
+steps, similarities, point tests, camera moves, ByteTrack's cascade and its assignments — is
+a handful of compiled loops (``association_kernels``): with 20 tracks, numpy's call overhead
+cost more than the LK pass.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import association_kernels as K
 from .detectors import Detections
 
 TENTATIVE, TRACKED, LOST = 0, 1, 2
@@ -62,10 +65,10 @@ class AssociationConfig:
     lk_levels: int = 2  # pyramid levels above the base
     lk_iters: int = 10  # iterations per level
     lk_min_eig: float = 1e-4  # LK's minimum-eigenvalue test (flat, textureless windows fail it)
-    flow_resize: str = "area"  # downscaling of the colour frame for LK: area (averages) or linear (samples)
+    flow_resize: str = "area"  # downscaling of the grey frame for LK: area (averages) or linear (samples)
     camera_refine: str = "ls"  # RANSAC's model refit by least squares on its inliers, or "lm": OpenCV's Levenberg–Marquardt (10x slower, the same tracks)
     fb_check: bool = False  # forward-backward check of the tracks' points (else: a track consensus)
-    camera_fb_check: bool = True  # the same for the background points (else: RANSAC alone)
+    camera_fb_check: bool = False  # the same for the background points (else: RANSAC alone; as good on 80 scenes, one LK call fewer)
     camera_grid: tuple[int, int] = (8, 6)  # background points across x, y (full-lk: 12 x 8, no better)
     std_pos: float = 1 / 20  # KF noise weights (ByteTrack's)
     std_vel: float = 1 / 160
@@ -91,15 +94,15 @@ class AssociationConfig:
     def full_lk(cls) -> "AssociationConfig":
         """The LK pass at 640 px, 15x15 windows, 3 levels, 20 iterations, every point checked
         forward-backward, OpenCV's LM camera refinement: the former default, which the
-        shipped models were mined with (4-5x slower, no better on the mining benchmark)."""
-        return cls(flow_side=640, lk_window=15, lk_levels=3, lk_iters=20, fb_check=True, camera_refine="lm",
-                   camera_grid=(12, 8))
+        shipped models were mined with (5x slower, no better on the mining benchmark)."""
+        return cls(flow_side=640, lk_window=15, lk_levels=3, lk_iters=20, fb_check=True, camera_fb_check=True,
+                   camera_refine="lm", camera_grid=(12, 8))
 
     @classmethod
     def preset(cls, name: str) -> "AssociationConfig":
         if name in ("tdatrack", "ours", "default"):
             return cls()
-        if name == "fast":  # no LK points / camera motion: ~10x faster, weaker under camera jerks
+        if name == "fast":  # no LK points / camera motion: ~6x faster, weaker under camera jerks
             return cls(use_points=False, camera_motion=False)
         if name == "official":
             return cls.official()
@@ -129,44 +132,14 @@ class RawTrack:
 
 
 def linear_assignment(cost: np.ndarray, thresh: float):
-    """Min-cost matching with a cost limit: (matches (K, 2), unmatched rows, unmatched cols)."""
+    """Min-cost matching with a cost limit: (matches (K, 2), unmatched rows, unmatched cols).
+
+    A row or column may stay unmatched at ``thresh / 2`` (lap.lapjv's ``cost_limit``), so a
+    pair is taken only when it beats leaving both free, and never at or above ``thresh``."""
     n, m = cost.shape
     if n == 0 or m == 0:
-        return np.empty((0, 2), int), np.arange(n), np.arange(m)
-    try:
-        import lap
-
-        _, x, _ = lap.lapjv(np.ascontiguousarray(cost, np.float64), extend_cost=True, cost_limit=thresh)
-        rows = np.flatnonzero(x >= 0)
-        matches = np.stack([rows, x[rows]], 1)
-    except ImportError:  # scipy (a core dependency) when lap is not installed
-        from scipy.optimize import linear_sum_assignment
-
-        r, c = linear_sum_assignment(np.where(cost > thresh, thresh + 1e3, cost))
-        ok = cost[r, c] <= thresh
-        matches = np.stack([r[ok], c[ok]], 1)
-    free_r = np.ones(n, bool)
-    free_r[matches[:, 0]] = False
-    free_c = np.ones(m, bool)
-    free_c[matches[:, 1]] = False
-    return matches, np.flatnonzero(free_r), np.flatnonzero(free_c)
-
-
-def _iou_xywh(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ax2, ay2 = a[:, 0] + a[:, 2], a[:, 1] + a[:, 3]
-    bx2, by2 = b[:, 0] + b[:, 2], b[:, 1] + b[:, 3]
-    iw = np.minimum(ax2[:, None], bx2[None]) - np.maximum(a[:, None, 0], b[None, :, 0])
-    ih = np.minimum(ay2[:, None], by2[None]) - np.maximum(a[:, None, 1], b[None, :, 1])
-    inter = np.clip(iw, 0, None) * np.clip(ih, 0, None)
-    union = (a[:, 2] * a[:, 3])[:, None] + (b[:, 2] * b[:, 3])[None] - inter
-    return inter / np.maximum(union, 1e-9)
-
-
-def _in_boxes(pts: np.ndarray, boxes_xywh: np.ndarray) -> np.ndarray:
-    """(..., 2) points x (M, 4) boxes → (..., M): the point lies in the box (edges included)."""
-    x, y = pts[..., 0, None], pts[..., 1, None]
-    b = boxes_xywh
-    return (x >= b[:, 0]) & (x <= b[:, 0] + b[:, 2]) & (y >= b[:, 1]) & (y <= b[:, 1] + b[:, 3])
+        return np.empty((0, 2), np.int64), np.arange(n), np.arange(m)
+    return K.assign(np.ascontiguousarray(cost, np.float64), float(thresh))
 
 
 def _to_xywh(xyxy: np.ndarray) -> np.ndarray:
@@ -195,17 +168,12 @@ class _Flow:
         h, w = image.shape[:2]
         self.scale = min(1.0, self.side / max(h, w))
         size = (max(1, round(w * self.scale)), max(1, round(h * self.scale)))
-        # area: grey first (averaging one channel is cheaper); linear samples, so the colour
-        # frame is shrunk first and 1/scale² fewer pixels are converted
-        g = image
+        g = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
         if self.scale < 1 and self.interp == cv2.INTER_AREA:
             # exact halvings first: linear at scale 1/2 is the 2x2 average (area's own result,
-            # up to rounding) and runs on the colour frame 2-3x faster than grey + area
+            # up to rounding), 4x faster than area's general path
             while g.shape[1] >= 2 * size[0] and g.shape[0] >= 2 * size[1] and g.shape[1] % 2 == 0 and g.shape[0] % 2 == 0:
                 g = cv2.resize(g, (g.shape[1] // 2, g.shape[0] // 2), interpolation=cv2.INTER_LINEAR)
-        elif self.scale < 1:
-            g = cv2.resize(g, size, interpolation=cv2.INTER_LINEAR)
-        g = cv2.cvtColor(g, cv2.COLOR_BGR2GRAY) if g.ndim == 3 else g
         if g.shape[::-1] != size:
             g = cv2.resize(g, size, interpolation=self.interp)
         m = cv2.mean(g)[0]  # numpy's uint8 mean is 10x slower
@@ -227,6 +195,8 @@ class _Flow:
         h, w = cur.shape
         q = p1.reshape(-1, 2)
         ok = (st1.ravel() == 1) & (q[:, 0] >= 0) & (q[:, 1] >= 0) & (q[:, 0] < w) & (q[:, 1] < h)
+        if check is False:
+            return q / s, ok
         if isinstance(check, slice):
             sel = np.zeros_like(ok)
             sel[check] = ok[check]
@@ -236,18 +206,6 @@ class _Flow:
             p0b, st2, _ = cv2.calcOpticalFlowPyrLK(cur, prev, p1[sel], None, **self.lk)
             ok[sel] = (st2.ravel() == 1) & (np.linalg.norm((p0b - p0[sel]).reshape(-1, 2), axis=1) < 1.0)
         return q / s, ok
-
-
-def _similarity_lsq(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """Least-squares similarity (rotation, uniform scale, translation) src → dst, as 2x3: the
-    closed form of Umeyama without reflection — what LM converges to, in a few array ops."""
-    ms, md = src.mean(0), dst.mean(0)
-    a, b = src - ms, dst - md
-    ax, ay, bx, by = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
-    den = max(ax @ ax + ay @ ay, 1e-12)
-    c = (ax @ bx + ay @ by) / den  # s cos θ
-    d = (ax @ by - ay @ bx) / den  # s sin θ
-    return np.array([[c, -d, md[0] - c * ms[0] + d * ms[1]], [d, c, md[1] - d * ms[0] - c * ms[1]]])
 
 
 # ----------------------------------------------------------------------------- the associator
@@ -279,7 +237,9 @@ class Associator:
         self._bg_grid = None  # ((downscaled shape, scale), the camera's background grid)
         self._last_M = None  # the previous frame's camera transform
         self._pred = None  # predicted boxes, cached while a frame is matched
-        self.tracks: dict[int, RawTrack] = {}  # all tracks ever matched (tentative included)
+        # every match and birth, a frame's batch at a time (frame, ids, boxes, scores, labels):
+        # finish() groups them into tracks, tentative ones included until they are dropped
+        self._log: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         self.removed_tentative: set[int] = set()
         # cumulative camera transforms, frame 0 → frame t (3x3): post-processing links
         # tracklets in these stabilised coordinates
@@ -295,38 +255,9 @@ class Associator:
     # velocity) per track, ``cov[:, i] = (pp, pv, vv)`` of coordinate i — the same filter as
     # the full 8x8 one, in a few array operations.
 
-    def _q(self, box_wh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        c = self.cfg
-        wh = np.concatenate([box_wh, box_wh], 1)  # (w, h, w, h) for (cx, cy, w, h)
-        return (c.std_pos * wh) ** 2, (c.std_vel * wh) ** 2
-
-    def _predict(self) -> None:
-        if not len(self.mean):
-            return
-        m, P = self.mean, self.cov
-        m[:, :4] += m[:, 4:]
-        qp, qv = self._q(np.maximum(m[:, 2:4], 1.0))
-        pp, pv, vv = P[..., 0], P[..., 1], P[..., 2]
-        P[..., 0] = pp + 2 * pv + vv + qp
-        P[..., 1] = pv + vv
-        P[..., 2] = vv + qv
-        # a lost track's size velocity is not trusted: it would shrink or blow up the box
-        lost = self.since > 0
-        m[lost, 6:] *= 0.5
-        m[:, 2:4] = np.maximum(m[:, 2:4], 1.0)
-
-    def _update(self, idx: np.ndarray, z_cxcywh: np.ndarray, score: np.ndarray) -> None:
-        c = self.cfg
-        m, P = self.mean[idx], self.cov[idx]
-        wh = np.concatenate([z_cxcywh[:, 2:4], z_cxcywh[:, 2:4]], 1)
-        r = (c.std_pos * wh) ** 2 * (1.5 - np.clip(score, 0, 1))[:, None]  # low score → noisier
-        pp, pv, vv = P[..., 0], P[..., 1], P[..., 2]
-        kp, kv = pp / (pp + r), pv / (pp + r)
-        innov = z_cxcywh - m[:, :4]
-        m[:, :4] += kp * innov
-        m[:, 4:] += kv * innov
-        P = np.stack([(1 - kp) * pp, (1 - kp) * pv, vv - kv * pv], -1)
-        self.mean[idx], self.cov[idx] = m, P
+    def _predict(self) -> np.ndarray:
+        """The Kalman step (in place); returns the predicted boxes."""
+        return K.kf_predict(self.mean, self.cov, self.since, self.cfg.std_pos, self.cfg.std_vel)
 
     @staticmethod
     def _init_cov(z: np.ndarray, c: AssociationConfig) -> np.ndarray:
@@ -341,8 +272,7 @@ class Associator:
             return self._pred
         if not self.cfg.use_kalman:
             return self.last.copy()
-        m = self.mean
-        return np.stack([m[:, 0] - m[:, 2] / 2, m[:, 1] - m[:, 3] / 2, m[:, 2], m[:, 3]], 1)
+        return K.boxes_of(self.mean)
 
     def _background_points(self, shape, tracks_xywh) -> np.ndarray:
         """A grid over the frame (full-resolution pixels), minus the points inside a track."""
@@ -354,7 +284,7 @@ class Associator:
             self._bg_grid = key, np.stack([gx.ravel(), gy.ravel()], 1) / self.flow.scale
         pts = self._bg_grid[1]
         if len(tracks_xywh):
-            pts = pts[~_in_boxes(pts, tracks_xywh).any(1)]
+            pts = pts[K.outside_boxes(pts, tracks_xywh)]
         return pts
 
     def _fit_camera(self, pts, q, ok) -> np.ndarray | None:
@@ -371,23 +301,7 @@ class Associator:
         if lm:
             return M
         inl = inl.ravel().astype(bool)
-        return _similarity_lsq(src[inl], dst[inl])
-
-    def _consensus(self, old: np.ndarray, new: np.ndarray, valid: np.ndarray) -> np.ndarray:
-        """Without the forward-backward check: a track's point is kept when its motion agrees
-        with the median motion of the track's points (a rigid object moves as one)."""
-        if not valid.any():
-            return valid
-        d = new - old  # (N, P, 2)
-        k = valid.sum(1)  # valid points per track; the median over those (NaNs sort last)
-        srt = np.sort(np.where(valid[..., None], d, np.nan), axis=1)
-        lo = np.maximum((k - 1) // 2, 0)[:, None, None]
-        hi = (k // 2)[:, None, None]
-        med = 0.5 * (np.take_along_axis(srt, np.broadcast_to(lo, (len(k), 1, 2)), 1)
-                     + np.take_along_axis(srt, np.broadcast_to(hi, (len(k), 1, 2)), 1))
-        size = np.sqrt(np.maximum(self._pred[:, 2] * self._pred[:, 3], 1.0))[:, None]
-        err = np.sqrt(((d - med) ** 2).sum(2))
-        return valid & (err <= np.maximum(1.5, 0.1 * size))
+        return K.similarity_lsq(src[inl], dst[inl])
 
     def _apply_camera(self, M: np.ndarray, M_prev: np.ndarray) -> None:
         """Move the tracks by the change of camera motion, M(p) - M_prev(p).
@@ -396,53 +310,13 @@ class Associator:
         steady motion (and a new track's zero velocity means "still in the image", the right
         prior when the UAV follows its targets); only the change — a gust, a jerk, a turn —
         is unpredictable, and that is what moves positions and velocities here."""
-        if not len(self.mean):
-            return
-        m = self.mean
-        d = m[:, :2] @ (M[:, :2] - M_prev[:, :2]).T + (M[:, 2] - M_prev[:, 2])
-        det, det_prev = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0], M_prev[0, 0] * M_prev[1, 1] - M_prev[0, 1] * M_prev[1, 0]
-        ratio = float(np.sqrt(abs(det) / max(abs(det_prev), 1e-9)))
-        m[:, :2] += d
-        m[:, 4:6] += d
-        m[:, 2:4] *= ratio
-        c = self.last[:, :2] + self.last[:, 2:] / 2
-        dl = c @ (M[:, :2] - M_prev[:, :2]).T + (M[:, 2] - M_prev[:, 2])
-        self.last[:, :2] += dl - self.last[:, 2:] * (ratio - 1) / 2
-        self.last[:, 2:] *= ratio
-
-    def _point_sim(self, det_xywh: np.ndarray) -> np.ndarray | None:
-        """(tracks, dets) fraction of each track's live points inside each detection x area term."""
-        if not self.npts or not len(self.ids) or not len(det_xywh):
-            return None
-        b, v = det_xywh, self.pvalid
-        inside = _in_boxes(self.pts, b) & v[..., None]  # (tracks, points, dets)
-        n = v.sum(1)
-        frac = inside.sum(1) / np.maximum(n, 1)[:, None]
-        pred = self._pred  # the frame's prediction, computed once before matching
-        a_t = np.maximum(pred[:, 2] * pred[:, 3], 1e-6)[:, None]
-        a_d = np.maximum(b[:, 2] * b[:, 3], 1e-6)[None]
-        area = np.sqrt(np.minimum(a_t, a_d) / np.maximum(a_t, a_d))
-        sim = frac * area
-        sim[n < 3] = np.nan  # too few points: IoU alone
-        return sim
+        K.apply_camera(self.mean, self.last, M, M_prev)
 
     def _similarity(self, det_xywh: np.ndarray) -> np.ndarray:
         """(tracks, dets) similarity of the frame: IoU with the prediction, mixed with the point
-        cue where a track has enough live points. Computed once; each stage reads a block."""
-        if not len(self.ids) or not len(det_xywh):
-            return np.zeros((len(self.ids), len(det_xywh)))
-        sim = _iou_xywh(self._pred, det_xywh)
-        pt = self._point_sim(det_xywh)
-        if pt is not None:
-            w = self.cfg.point_weight
-            sim = np.where(np.isnan(pt), sim, (1 - w) * sim + w * np.nan_to_num(pt))
-        return sim
-
-    def _cost(self, sim, rows, cols, det_scores, fuse) -> np.ndarray:
-        block = sim[np.ix_(rows, cols)]
-        if fuse and self.cfg.fuse_score:
-            block = block * det_scores[cols][None]
-        return 1.0 - block
+        cue (the fraction of a track's live points inside each detection x an area term) where
+        a track has enough live points. Computed once; each stage reads a block."""
+        return K.similarity(self._pred, det_xywh, self.pts, self.pvalid, self.cfg.point_weight)
 
     # ---------------------------------------------------------------- main step
 
@@ -482,12 +356,12 @@ class Associator:
                 if M is not None:
                     self._apply_camera(M, self._last_M if self._last_M is not None else M)
                     self._last_M = M
-                    C = np.vstack([M, [0, 0, 1]]) @ C
+                    C = K.compose(M, C)
         self.camera.append(C)
         # 2. the Kalman prediction, then each track's points at this frame
-        self._predict()
+        pred = self._predict()
         self.since += 1
-        self._pred = self._pred_xywh()  # fixed until the updates below
+        self._pred = pred if self.cfg.use_kalman else self.last.copy()  # fixed until the updates below
         if flat is not None:
             new = flat.copy()
             new[live] = q[nb:]
@@ -495,47 +369,22 @@ class Associator:
             valid[live] = ok[nb:]
             new, valid = new.reshape(self.pts.shape), valid.reshape(self.pvalid.shape)
             if not c.fb_check:
-                valid = self._consensus(self.pts, new, valid)
+                # a track's point is kept when it moves with the median of the track's points
+                valid = K.consensus(self.pts, new, valid, self._pred)
             self.pts, self.pvalid = new, valid
         elif self.npts and not have_flow:
             self.pvalid[:] = False
 
-        high = np.flatnonzero(scores >= c.high_thresh)
-        low = np.flatnonzero((scores >= c.low_thresh) & (scores < c.high_thresh))
-        confirmed = np.flatnonzero(self.state != TENTATIVE)
-        tentative = np.flatnonzero(self.state == TENTATIVE)
-        matched_rows, matched_dets = [], []
-
+        # ByteTrack's cascade: confirmed x high, tracked x low, tentative x high, tentative x low
         sim = self._similarity(det_xywh)
-        # stage 1: confirmed (tracked + lost) tracks x high detections
-        m1, un_r, un_h = linear_assignment(self._cost(sim, confirmed, high, scores, True), c.match_thresh)
-        matched_rows += [confirmed[m1[:, 0]]]
-        matched_dets += [high[m1[:, 1]]]
-        # stage 2: the still tracked ones x low detections (no score fusion: all are low)
-        rest = confirmed[un_r]
-        rest = rest[self.state[rest] == TRACKED]
-        m2, _, un_l = linear_assignment(self._cost(sim, rest, low, scores, False), c.low_match_thresh)
-        matched_rows += [rest[m2[:, 0]]]
-        matched_dets += [low[m2[:, 1]]]
-        # stage 3: tentative tracks x leftover high detections (then x leftover low ones)
-        left = high[un_h]
-        m3, un_t, un_left = linear_assignment(self._cost(sim, tentative, left, scores, True),
-                                              c.unconfirmed_match_thresh)
-        matched_rows += [tentative[m3[:, 0]]]
-        matched_dets += [left[m3[:, 1]]]
-        if c.tentative_low and len(un_t):
-            t_rest, low_left = tentative[un_t], low[un_l]
-            m4, _, _ = linear_assignment(self._cost(sim, t_rest, low_left, scores, False), c.low_match_thresh)
-            matched_rows += [t_rest[m4[:, 0]]]
-            matched_dets += [low_left[m4[:, 1]]]
-
-        rows = np.concatenate(matched_rows).astype(int)
-        dix = np.concatenate(matched_dets).astype(int)
+        rows, dix, left = K.byte_cascade(sim, scores, self.state, c.high_thresh, c.low_thresh, c.match_thresh,
+                                         c.low_match_thresh, c.unconfirmed_match_thresh, c.fuse_score,
+                                         c.tentative_low)
         self._pred = None
         if len(rows):
             z = det_xywh[dix]
             zc = np.concatenate([z[:, :2] + z[:, 2:] / 2, z[:, 2:]], 1)
-            self._update(rows, zc, scores[dix])
+            K.kf_update(self.mean, self.cov, rows, zc, scores[dix], c.std_pos)
             self.last[rows] = z
             self.hits[rows] += 1
             self.since[rows] = 0
@@ -544,13 +393,7 @@ class Associator:
             self.state[rows[self.state[rows] == LOST]] = TRACKED
             out = self.mean[rows, :4] if c.use_kalman else zc
             out_xywh = np.concatenate([out[:, :2] - out[:, 2:] / 2, out[:, 2:]], 1)
-            for i, s_, lab, b in zip(self.ids[rows].tolist(), scores[dix].tolist(),
-                                     np.asarray(labels)[dix].astype(int).tolist(), out_xywh):
-                tr = self.tracks[i]
-                tr.frames.append(t)
-                tr.boxes.append(b)
-                tr.scores.append(s_)
-                tr.label_votes[lab] = tr.label_votes.get(lab, 0.0) + s_
+            self._log.append((t, self.ids[rows], out_xywh, scores[dix], np.asarray(labels)[dix].astype(np.int64)))
             if self.npts:  # fresh points inside the matched boxes
                 self.pts[rows] = z[:, None, :2] + self._grid[None] * z[:, None, 2:]
                 self.pvalid[rows] = gray is not None
@@ -567,8 +410,7 @@ class Associator:
         self._keep(keep)
 
         # births from leftover high detections
-        born = left[un_left]
-        born = born[scores[born] >= c.new_track_thresh]
+        born = left[scores[left] >= c.new_track_thresh]
         used = np.zeros(len(scores), bool)
         used[dix] = True
         used[born] = True
@@ -581,6 +423,8 @@ class Associator:
             self._prev_gray = gray
 
     def _keep(self, keep: np.ndarray) -> None:
+        if keep.all():
+            return
         for name in ("mean", "cov", "last", "ids", "state", "hits", "since", "start", "pts", "pvalid"):
             setattr(self, name, getattr(self, name)[keep])
 
@@ -603,8 +447,7 @@ class Associator:
         self.start = np.concatenate([self.start, np.full(n, t)])
         self.pts = np.concatenate([self.pts, pts])
         self.pvalid = np.concatenate([self.pvalid, np.full((n, self.npts), have_points)])
-        for i, b, s, lab in zip(ids, z, scores, labels):
-            self.tracks[int(i)] = RawTrack(int(i), [t], [b.copy()], [float(s)], {int(lab): float(s)})
+        self._log.append((t, ids, z.copy(), np.asarray(scores, np.float64), np.asarray(labels).astype(np.int64)))
 
     def _dedupe(self) -> None:
         """ByteTrack's remove_duplicate_stracks: a tracked and a lost track on the same spot keep
@@ -613,22 +456,33 @@ class Associator:
         lost = np.flatnonzero(self.state == LOST)
         if not len(trk) or not len(lost):
             return
-        boxes = self._pred_xywh()
-        iou = _iou_xywh(boxes[trk], boxes[lost])
-        pairs = np.argwhere(iou > self.cfg.duplicate_iou)
-        if not len(pairs):
-            return
-        keep = np.ones(len(self.ids), bool)
-        for a, b in pairs:
-            ra, rb = trk[a], lost[b]
-            age_a, age_b = self.frame - self.start[ra], self.frame - self.start[rb]
-            keep[rb if age_a > age_b else ra] = False
+        keep = K.dedupe(self._pred_xywh(), trk, lost, self.start, self.cfg.duplicate_iou)
         self._keep(keep)
 
     def finish(self) -> list[RawTrack]:
         """Tracks that were ever confirmed, with all their matched frames (birth included)."""
-        return [tr for i, tr in sorted(self.tracks.items()) if i not in self.removed_tentative
-                and (len(tr.frames) >= self.cfg.min_hits or tr.frames[0] == 0)]
+        if not self._log:
+            return []
+        ids = np.concatenate([e[1] for e in self._log])
+        order = np.argsort(ids, kind="stable")  # the log is in frame order: stable keeps it per id
+        ids = ids[order]
+        frames = np.concatenate([np.full(len(e[1]), e[0]) for e in self._log])[order]
+        boxes = np.concatenate([e[2] for e in self._log])[order]
+        scores = np.concatenate([e[3] for e in self._log])[order]
+        labels = np.concatenate([e[4] for e in self._log])[order]
+        cuts = np.flatnonzero(np.diff(ids)) + 1
+        out = []
+        for a, b in zip([0, *cuts.tolist()], [*cuts.tolist(), len(ids)]):
+            i, f = int(ids[a]), frames[a:b].tolist()
+            if i in self.removed_tentative or not (len(f) >= self.cfg.min_hits or f[0] == 0):
+                continue
+            # label votes: score sums, summed in frame order (bincount adds sequentially), keys
+            # in order of first appearance (ties go to the first label seen)
+            u, first, inv = np.unique(labels[a:b], return_index=True, return_inverse=True)
+            sums = np.bincount(inv, weights=scores[a:b], minlength=len(u))
+            votes = {int(u[k]): float(sums[k]) for k in np.argsort(first)}
+            out.append(RawTrack(i, f, list(boxes[a:b]), scores[a:b].tolist(), votes))
+        return out
 
 
 def associate(detections: list[Detections], images=None, config: AssociationConfig | None = None) -> list[RawTrack]:
