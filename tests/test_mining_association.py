@@ -279,3 +279,56 @@ def test_similarity_is_iou_mixed_with_the_point_cue():
     np.testing.assert_allclose(sim[1], iou(a, b)[1])
     area = np.sqrt(25 / 100)
     np.testing.assert_allclose(sim[0], [0.5 * 1 + 0.5 * 1.0, 0.5 * (50 / 150) + 0.5 * 3 / 4, 0.5 * 0 + 0.5 * 0 * area])
+
+
+def test_byte_cascade_follows_the_stages():
+    """Confirmed tracks take high detections first; only still-tracked ones take low ones;
+    tentative tracks take the high ones left, then the low ones left; the unmatched high
+    detections come back for births."""
+    from tdatrack.mining.association_kernels import byte_cascade
+
+    # tracks: 0 tracked, 1 lost, 2 tentative, 3 tentative; dets: 0 high, 1 low, 2 high, 3 low, 4 high
+    state = np.array([1, 2, 0, 0])
+    scores = np.array([0.9, 0.3, 0.8, 0.3, 0.9])
+    sim = np.zeros((4, 5))
+    sim[0, 0] = 0.9  # tracked x high: stage 1
+    sim[1, 1] = 0.9  # lost x low: never (stage 2 is tracked only)
+    sim[2, 0] = 0.95  # tentative wants det 0, but stage 1 took it...
+    sim[2, 2] = 0.6  # ...so it gets det 2 in stage 3
+    sim[3, 3] = 0.9  # tentative x low: stage 4
+    rows, dets, left = byte_cascade(sim, scores, state, 0.45, 0.1, 0.8, 0.5, 0.7, True, True)
+    assert sorted(zip(rows.tolist(), dets.tolist())) == [(0, 0), (2, 2), (3, 3)]
+    assert left.tolist() == [4]
+    rows, dets, _ = byte_cascade(sim, scores, state, 0.45, 0.1, 0.8, 0.5, 0.7, True, False)  # no stage 4
+    assert sorted(zip(rows.tolist(), dets.tolist())) == [(0, 0), (2, 2)]
+    # the score fusion: stage-1 cost 1 - 0.9 x 0.9 = 0.19; a weaker match fails the limit when fused
+    sim2 = np.array([[0.5]])
+    assert len(byte_cascade(sim2, np.array([0.5]), np.array([1]), 0.45, 0.1, 0.7, 0.5, 0.7, True, True)[0]) == 0
+    assert len(byte_cascade(sim2, np.array([0.5]), np.array([1]), 0.45, 0.1, 0.7, 0.5, 0.7, False, True)[0]) == 1
+
+
+def test_duplicates_keep_the_older_track_and_camera_moves_tracks():
+    from tdatrack.mining.association_kernels import apply_camera, dedupe
+
+    boxes = np.array([[0.0, 0.0, 10, 10], [0.5, 0.0, 10, 10], [50.0, 50, 10, 10]])
+    keep = dedupe(boxes, np.array([0, 2]), np.array([1]), np.array([5, 2, 0]), 0.85)
+    assert keep.tolist() == [False, True, True]  # track 1 (lost) started earlier: it stays
+    keep = dedupe(boxes, np.array([0, 2]), np.array([1]), np.array([1, 2, 0]), 0.85)
+    assert keep.tolist() == [True, False, True]
+    # a change of camera motion: +3 px in x, and a 10 % zoom about the origin
+    mean = np.array([[100.0, 50.0, 20.0, 10.0, 1.0, 0.0, 0.0, 0.0]])
+    last = np.array([[90.0, 45.0, 20.0, 10.0]])
+    Mp = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    apply_camera(mean, last, np.array([[1.1, 0.0, 3.0], [0.0, 1.1, 0.0]]), Mp)
+    np.testing.assert_allclose(mean, [[113.0, 55.0, 22.0, 11.0, 14.0, 5.0, 0.0, 0.0]])
+    np.testing.assert_allclose(last, [[113.0 - 11.0, 55.0 - 5.5, 22.0, 11.0]])  # centre (100, 50) → (113, 55), size x 1.1
+
+
+def test_finish_groups_matches_into_tracks_with_label_votes():
+    dets = [_dets([[10 + 2 * t, 20, 20, 20]], [0.9]) for t in range(6)]
+    for t, d in enumerate(dets):
+        d.labels = np.array([1 if t < 4 else 2])
+    tracks = associate(dets)
+    assert len(tracks) == 1 and tracks[0].frames == list(range(6))
+    assert tracks[0].label_votes == pytest.approx({1: 3.6, 2: 1.8}) and tracks[0].label == 1
+    assert list(tracks[0].label_votes) == [1, 2]
