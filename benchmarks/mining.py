@@ -290,7 +290,15 @@ def main(argv=None):
     speed = ", ".join(f"{k}: {np.mean(v):.0f} frames/s" for k, v in speeds.items())
     dfps = ", ".join(f"{k}: {np.mean(v):.1f} frames/s" for k, v in det_fps.items())
     rec = ", ".join(f"{k} {v:.0%}" for k, v in recall.items())
-    targets = "; ".join(f"{k}: " + ", ".join(f"{v:.1%}" for v in vs) + f" (lowest {min(vs):.1%}; "
+    def interval(vs):
+        """95 % bootstrap interval of the mean over scenes: one scene's target lost or kept
+        moves a 40-scene mean by 1-2 points, so the headline is read with its spread."""
+        rng = np.random.default_rng(0)
+        means = np.asarray(vs)[rng.integers(0, len(vs), (10000, len(vs)))].mean(1)
+        return np.percentile(means, [2.5, 97.5])
+
+    targets = "; ".join(f"{k}: " + ", ".join(f"{v:.1%}" for v in vs) + f" (mean {np.mean(vs):.1%}, 95 % bootstrap "
+                        f"interval {interval(vs)[0]:.1%}–{interval(vs)[1]:.1%}; lowest {min(vs):.1%}; "
                         f"{sum(v >= 0.9 for v in vs)} of {len(vs)} scenes at ≥ 90 %, median {np.median(vs):.1%})"
                         for k, vs in per_target.items())
     md = f"""# Mining: trajectory quality on synthetic night videos
