@@ -219,7 +219,7 @@ def _machine() -> str:
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--sequences", type=int, default=40)
+    p.add_argument("--sequences", type=int, default=120)
     p.add_argument("--frames", type=int, default=150)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cache", default=os.environ.get("TDATRACK_MINING_CACHE", "/tmp/tdatrack-mining-bench"))
