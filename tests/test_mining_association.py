@@ -285,7 +285,7 @@ def test_byte_cascade_follows_the_stages():
     """Confirmed tracks take high detections first; only still-tracked ones take low ones;
     tentative tracks take the high ones left, then the low ones left; the unmatched high
     detections come back for births."""
-    from tdatrack.mining.association_kernels import byte_cascade
+    from tdatrack.mining.association import byte_cascade
 
     # tracks: 0 tracked, 1 lost, 2 tentative, 3 tentative; dets: 0 high, 1 low, 2 high, 3 low, 4 high
     state = np.array([1, 2, 0, 0])

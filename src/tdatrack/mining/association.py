@@ -134,12 +134,50 @@ class RawTrack:
 def linear_assignment(cost: np.ndarray, thresh: float):
     """Min-cost matching with a cost limit: (matches (K, 2), unmatched rows, unmatched cols).
 
-    A row or column may stay unmatched at ``thresh / 2`` (lap.lapjv's ``cost_limit``), so a
-    pair is taken only when it beats leaving both free, and never at or above ``thresh``."""
+    The problem of lap.lapjv's ``cost_limit``: a row or column may stay unmatched at
+    ``thresh / 2``, so a pair is taken only when it beats leaving both free — the matching
+    that maximises the sum of ``thresh - cost``. Solved by scipy's linear_sum_assignment on
+    min(cost - thresh, 0): a full matching of the smaller side whose zero-gain pairs (cost at
+    or above the limit) are then dropped has the same optimum."""
+    from scipy.optimize import linear_sum_assignment
+
     n, m = cost.shape
     if n == 0 or m == 0:
         return np.empty((0, 2), np.int64), np.arange(n), np.arange(m)
-    return K.assign(np.ascontiguousarray(cost, np.float64), float(thresh))
+    cost = np.ascontiguousarray(cost, np.float64)
+    r, c = linear_sum_assignment(K.gain(cost, float(thresh)))
+    return K.kept_pairs(cost, r, c, float(thresh))
+
+
+def byte_cascade(sim, scores, state, high_thresh, low_thresh, match_thresh, low_match_thresh,
+                 unconfirmed_match_thresh, fuse, tentative_low):
+    """ByteTrack's matching cascade over the frame's (tracks, dets) similarity.
+
+    1. confirmed (tracked + lost) tracks x high detections (score-fused);
+    2. the still-tracked ones left x low detections;
+    3. tentative tracks x the high detections left (score-fused);
+    4. with ``tentative_low``, the tentative tracks left x the low detections left.
+    Returns the matched (track rows, detection indices) and the unmatched high detections."""
+    high = np.flatnonzero(scores >= high_thresh)
+    low = np.flatnonzero((scores >= low_thresh) & (scores < high_thresh))
+    confirmed = np.flatnonzero(state != TENTATIVE)
+    tentative = np.flatnonzero(state == TENTATIVE)
+    rows, dets = [], []
+
+    def stage(r, d, use_fuse, limit):
+        mt, ur, ud = linear_assignment(K.cost_block(sim, r, d, scores, use_fuse), limit)
+        rows.append(r[mt[:, 0]])
+        dets.append(d[mt[:, 1]])
+        return ur, ud
+
+    un_r, un_h = stage(confirmed, high, fuse, match_thresh)
+    rest = confirmed[un_r]
+    _, un_l = stage(rest[state[rest] == TRACKED], low, False, low_match_thresh)
+    left = high[un_h]
+    un_t, un_left = stage(tentative, left, fuse, unconfirmed_match_thresh)
+    if tentative_low and len(un_t):
+        stage(tentative[un_t], low[un_l], False, low_match_thresh)
+    return np.concatenate(rows), np.concatenate(dets), left[un_left]
 
 
 def _to_xywh(xyxy: np.ndarray) -> np.ndarray:
@@ -377,7 +415,7 @@ class Associator:
 
         # ByteTrack's cascade: confirmed x high, tracked x low, tentative x high, tentative x low
         sim = self._similarity(det_xywh)
-        rows, dix, left = K.byte_cascade(sim, scores, self.state, c.high_thresh, c.low_thresh, c.match_thresh,
+        rows, dix, left = byte_cascade(sim, scores, self.state, c.high_thresh, c.low_thresh, c.match_thresh,
                                          c.low_match_thresh, c.unconfirmed_match_thresh, c.fuse_score,
                                          c.tentative_low)
         self._pred = None

@@ -270,92 +270,9 @@ def similarity_lsq(src, dst):
 
 
 @_jit
-def _hungarian(a):
-    """Min-cost assignment of every row of ``a`` (n x m, n <= m) to a distinct column: the
-    shortest-augmenting-path Hungarian method with potentials, O(n² m). Returns col of row."""
-    n, m = a.shape
-    u = np.zeros(n + 1)
-    v = np.zeros(m + 1)
-    p = np.zeros(m + 1, np.int64)  # p[j]: the row (1-based) on column j, 0 = free
-    way = np.zeros(m + 1, np.int64)
-    minv = np.empty(m + 1)
-    used = np.empty(m + 1, np.bool_)
-    for i in range(1, n + 1):
-        p[0] = i
-        j0 = 0
-        minv[:] = np.inf
-        used[:] = False
-        while True:
-            used[j0] = True
-            i0, delta, j1 = p[j0], np.inf, 0
-            for j in range(1, m + 1):
-                if not used[j]:
-                    cur = a[i0 - 1, j - 1] - u[i0] - v[j]
-                    if cur < minv[j]:
-                        minv[j] = cur
-                        way[j] = j0
-                    if minv[j] < delta:
-                        delta = minv[j]
-                        j1 = j
-            for j in range(m + 1):
-                if used[j]:
-                    u[p[j]] += delta
-                    v[j] -= delta
-                else:
-                    minv[j] -= delta
-            j0 = j1
-            if p[j0] == 0:
-                break
-        while j0:  # augment along the path
-            j1 = way[j0]
-            p[j0] = p[j1]
-            j0 = j1
-    col = np.full(n, -1, np.int64)
-    for j in range(1, m + 1):
-        if p[j]:
-            col[p[j] - 1] = j - 1
-    return col
-
-
-@_jit
-def assign(cost, limit):
-    """Min-cost matching in which any row or column may stay unmatched at ``limit / 2``
-    (lap.lapjv's ``extend_cost`` with ``cost_limit``): the matching that maximises the sum of
-    ``limit - cost`` over its pairs, pairs at or above the limit never taken.
-    Returns (matches (K, 2), unmatched rows, unmatched columns)."""
-    n, m = cost.shape
-    t = n > m  # the solver wants rows <= columns
-    a = np.empty((m, n) if t else (n, m))
-    for i in range(n):
-        for j in range(m):
-            g = min(cost[i, j] - limit, 0.0)  # 0: no better than leaving both unmatched
-            if t:
-                a[j, i] = g
-            else:
-                a[i, j] = g
-    col = _hungarian(a)
-    row_of = np.full(m, -1, np.int64)
-    col_of = np.full(n, -1, np.int64)
-    for r in range(col.shape[0]):
-        c = col[r]
-        i, j = (c, r) if t else (r, c)
-        if c >= 0 and cost[i, j] < limit:
-            col_of[i] = j
-            row_of[j] = i
-    k = 0
-    for i in range(n):
-        k += col_of[i] >= 0
-    matches = np.empty((k, 2), np.int64)
-    k = 0
-    for i in range(n):
-        if col_of[i] >= 0:
-            matches[k, 0], matches[k, 1] = i, col_of[i]
-            k += 1
-    return matches, np.flatnonzero(col_of < 0), np.flatnonzero(row_of < 0)
-
-
-@_jit
-def _block(sim, rows, cols, scores, fuse):
+def cost_block(sim, rows, cols, scores, fuse):
+    """1 - similarity of a matching stage's tracks x detections (times the detection score when
+    ``fuse``: ByteTrack's score fusion)."""
     out = np.empty((rows.shape[0], cols.shape[0]))
     for a in range(rows.shape[0]):
         for b in range(cols.shape[0]):
@@ -365,42 +282,30 @@ def _block(sim, rows, cols, scores, fuse):
 
 
 @_jit
-def _stage(sim, rows, cols, scores, fuse, limit, out_r, out_d, k):
-    """One matching stage: appends its pairs to (out_r, out_d) from position k; returns the
-    new k and the unmatched rows and columns (as indices into ``rows`` / ``cols``)."""
-    if rows.shape[0] == 0 or cols.shape[0] == 0:
-        return k, np.arange(rows.shape[0]), np.arange(cols.shape[0])
-    mt, ur, uc = assign(_block(sim, rows, cols, scores, fuse), limit)
-    for p in range(mt.shape[0]):
-        out_r[k] = rows[mt[p, 0]]
-        out_d[k] = cols[mt[p, 1]]
-        k += 1
-    return k, ur, uc
+def gain(cost, limit):
+    """min(cost - limit, 0): what pairing saves against leaving both free (0: nothing)."""
+    out = np.empty(cost.shape)
+    for i in range(cost.shape[0]):
+        for j in range(cost.shape[1]):
+            out[i, j] = min(cost[i, j] - limit, 0.0)
+    return out
 
 
 @_jit
-def byte_cascade(sim, scores, state, high_thresh, low_thresh, match_thresh, low_match_thresh,
-                 unconfirmed_match_thresh, fuse, tentative_low):
-    """ByteTrack's matching cascade over the frame's (tracks, dets) similarity.
-
-    1. confirmed (tracked + lost; state != 0) tracks x high detections (score-fused);
-    2. the still-tracked (state 1) ones left x low detections;
-    3. tentative (state 0) tracks x the high detections left (score-fused);
-    4. with ``tentative_low``, the tentative tracks left x the low detections left.
-    Returns the matched (track rows, detection indices) and the unmatched high detections."""
-    high = np.flatnonzero(scores >= high_thresh)
-    low = np.flatnonzero((scores >= low_thresh) & (scores < high_thresh))
-    confirmed = np.flatnonzero(state != 0)
-    tentative = np.flatnonzero(state == 0)
-    n = min(state.shape[0], scores.shape[0])
-    out_r = np.empty(n, np.int64)
-    out_d = np.empty(n, np.int64)
-    k, un_r, un_h = _stage(sim, confirmed, high, scores, fuse, match_thresh, out_r, out_d, 0)
-    rest = confirmed[un_r]
-    rest = rest[state[rest] == 1]
-    k, _, un_l = _stage(sim, rest, low, scores, False, low_match_thresh, out_r, out_d, k)
-    left = high[un_h]
-    k, un_t, un_left = _stage(sim, tentative, left, scores, fuse, unconfirmed_match_thresh, out_r, out_d, k)
-    if tentative_low and un_t.shape[0]:
-        k, _, _ = _stage(sim, tentative[un_t], low[un_l], scores, False, low_match_thresh, out_r, out_d, k)
-    return out_r[:k], out_d[:k], left[un_left]
+def kept_pairs(cost, r, c, limit):
+    """The assignment's pairs under the limit, and the rows and columns left unmatched."""
+    n, m = cost.shape
+    free_r = np.ones(n, np.bool_)
+    free_c = np.ones(m, np.bool_)
+    k = 0
+    for p in range(r.shape[0]):
+        k += cost[r[p], c[p]] < limit
+    matches = np.empty((k, 2), np.int64)
+    k = 0
+    for p in range(r.shape[0]):
+        if cost[r[p], c[p]] < limit:
+            matches[k, 0], matches[k, 1] = r[p], c[p]
+            free_r[r[p]] = False
+            free_c[c[p]] = False
+            k += 1
+    return matches, np.flatnonzero(free_r), np.flatnonzero(free_c)
