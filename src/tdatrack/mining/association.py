@@ -32,6 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 from . import association_kernels as K
 from .detectors import Detections
@@ -139,8 +140,6 @@ def linear_assignment(cost: np.ndarray, thresh: float):
     that maximises the sum of ``thresh - cost``. Solved by scipy's linear_sum_assignment on
     min(cost - thresh, 0): a full matching of the smaller side whose zero-gain pairs (cost at
     or above the limit) are then dropped has the same optimum."""
-    from scipy.optimize import linear_sum_assignment
-
     n, m = cost.shape
     if n == 0 or m == 0:
         return np.empty((0, 2), np.int64), np.arange(n), np.arange(m)
@@ -293,9 +292,8 @@ class Associator:
     # velocity) per track, ``cov[:, i] = (pp, pv, vv)`` of coordinate i — the same filter as
     # the full 8x8 one, in a few array operations.
 
-    def _predict(self) -> np.ndarray:
-        """The Kalman step (in place); returns the predicted boxes."""
-        return K.kf_predict(self.mean, self.cov, self.since, self.cfg.std_pos, self.cfg.std_vel)
+    def _predict(self) -> None:
+        K.kf_predict(self.mean, self.cov, self.since, self.cfg.std_pos, self.cfg.std_vel)
 
     @staticmethod
     def _init_cov(z: np.ndarray, c: AssociationConfig) -> np.ndarray:
@@ -397,9 +395,9 @@ class Associator:
                     C = K.compose(M, C)
         self.camera.append(C)
         # 2. the Kalman prediction, then each track's points at this frame
-        pred = self._predict()
+        self._predict()
         self.since += 1
-        self._pred = pred if self.cfg.use_kalman else self.last.copy()  # fixed until the updates below
+        self._pred = self._pred_xywh()  # fixed until the updates below
         if flat is not None:
             new = flat.copy()
             new[live] = q[nb:]
@@ -429,8 +427,7 @@ class Associator:
             promote = (self.state[rows] == TENTATIVE) & (self.hits[rows] >= c.min_hits)
             self.state[rows[promote]] = TRACKED
             self.state[rows[self.state[rows] == LOST]] = TRACKED
-            out = self.mean[rows, :4] if c.use_kalman else zc
-            out_xywh = np.concatenate([out[:, :2] - out[:, 2:] / 2, out[:, 2:]], 1)
+            out_xywh = K.boxes_of(self.mean[rows] if c.use_kalman else zc)
             self._log.append((t, self.ids[rows], out_xywh, scores[dix], np.asarray(labels)[dix].astype(np.int64)))
             if self.npts:  # fresh points inside the matched boxes
                 self.pts[rows] = z[:, None, :2] + self._grid[None] * z[:, None, 2:]

@@ -20,13 +20,11 @@ _jit = njit(cache=True, nogil=True)
 
 @_jit
 def kf_predict(mean, cov, since, std_pos, std_vel):
-    """Constant-velocity step in place; returns the predicted boxes (x, y, w, h).
+    """Constant-velocity step of the means and covariances, in place.
 
     The process noise scales with the predicted size (floored at 1 px); a track unmatched in
     the last frame (``since > 0``) halves its size velocity: it would shrink or blow up."""
-    n = mean.shape[0]
-    pred = np.empty((n, 4))
-    for i in range(n):
+    for i in range(mean.shape[0]):
         for k in range(4):
             mean[i, k] += mean[i, 4 + k]
         w = max(mean[i, 2], 1.0)
@@ -44,16 +42,11 @@ def kf_predict(mean, cov, since, std_pos, std_vel):
             mean[i, 7] *= 0.5
         mean[i, 2] = max(mean[i, 2], 1.0)
         mean[i, 3] = max(mean[i, 3], 1.0)
-        pred[i, 0] = mean[i, 0] - mean[i, 2] / 2
-        pred[i, 1] = mean[i, 1] - mean[i, 3] / 2
-        pred[i, 2] = mean[i, 2]
-        pred[i, 3] = mean[i, 3]
-    return pred
 
 
 @_jit
 def boxes_of(mean):
-    """Kalman means → boxes (x, y, w, h)."""
+    """(N, >= 4) cx, cy, w, h (Kalman means or measurements) → boxes (x, y, w, h)."""
     n = mean.shape[0]
     out = np.empty((n, 4))
     for i in range(n):
