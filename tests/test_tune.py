@@ -156,7 +156,7 @@ def test_tune_bad_input(tmp_path, capsys):
 def test_tune_an_optional_parameter(tmp_path, capsys):
     """ratio_lr is None (the official update) unless searched: the checkpoint's own trial keeps the
     name it had before the parameter existed, and a trial that sets it leaves no trace on the next."""
-    from tdatrack.evaluation.tune import TUNABLE, _track
+    from tdatrack.evaluation.tune import SWITCHES, TUNABLE, _track
 
     root = _bench(tmp_path / "bench")
     cfg = TrackerConfig(model=tiny_config(), track=TrackConfig(lr=0.9, penalty_k=0.06))
@@ -166,7 +166,7 @@ def test_tune_an_optional_parameter(tmp_path, capsys):
                  "--space", "ratio_lr=0"]) == 0
     assert "ratio_lr=official" in capsys.readouterr().out
     rows = {r["id"]: json.loads(r["params"]) for r in csv.DictReader(open(out / "trials.csv"))}
-    own = {k: float(getattr(cfg.track, k)) for k in TUNABLE if k != "ratio_lr"}
+    own = {k: float(getattr(cfg.track, k)) for k in TUNABLE if k != "ratio_lr" and k not in SWITCHES}
     assert set(rows) == {trial_id(own), trial_id({**own, "ratio_lr": 0.0})}
     boxes = np.loadtxt(out / "trials" / trial_id({**own, "ratio_lr": 0.0}) / "drift.txt", delimiter=",")
     assert np.allclose(boxes[:, 2] / boxes[:, 3], 20 / 24)  # the init box's aspect ratio throughout
@@ -180,3 +180,32 @@ def test_tune_an_optional_parameter(tmp_path, capsys):
     _track(trk, {**own, "ratio_lr": 0.0}, seq, tmp_path / "a")
     _track(trk, own, seq, tmp_path / "b")
     assert trk.config.ratio_lr is None
+
+
+def test_tune_a_switch(tmp_path, capsys):
+    """camera_motion is searched as 0/1; off is the checkpoint's own trial (not a second one with
+    the same values), and --save records the switch as a boolean."""
+    from tdatrack.evaluation.tune import SWITCHES, TUNABLE, changed, normalise
+
+    assert "camera_motion" in SWITCHES and "camera_motion" in TUNABLE
+    assert parse_space(["camera_motion=false,true,1"])[0].values == (0.0, 1.0)
+    with pytest.raises(TdaError, match="on or off"):
+        parse_space(["camera_motion=0.5"])
+    assert normalise({"lr": 0.1, "camera_motion": 0.0}) == {"lr": 0.1}
+    assert changed({"lr": 0.1}, {"lr": 0.1, "camera_motion": 1.0}) == {"camera_motion": 0.0}
+
+    root = _bench(tmp_path / "bench")
+    cfg = TrackerConfig(model=tiny_config(), track=TrackConfig(lr=0.9, penalty_k=0.06))
+    ck = save_checkpoint(tmp_path / "tiny.pt", random_net(cfg.model).state_dict(), cfg)
+    out = tmp_path / "tune"
+    assert main(["tune", "--checkpoint", str(ck), "--root", str(root), "--out", str(out),
+                 "--space", "camera_motion=0,1", "--save", str(tmp_path / "best.pt")]) == 0
+    text = capsys.readouterr().out
+    assert "camera_motion=0" in text and "camera_motion=1" in text
+    rows = list(csv.DictReader(open(out / "trials.csv")))
+    assert len(rows) == 2  # the reference and camera_motion on
+    on = next(json.loads(r["params"]) for r in rows if "camera_motion" in json.loads(r["params"]))
+    assert on["camera_motion"] == 1.0
+    saved = load_checkpoint(tmp_path / "best.pt")[1].track
+    ranked = sorted(rows, key=lambda r: (-float(r["success"]), r["id"]))  # tune's ranking
+    assert saved.camera_motion is ("camera_motion" in json.loads(ranked[0]["params"]))

@@ -60,12 +60,21 @@ class TrackConfig:
     # "sigmoid": the soft-centre logit goes through a sigmoid before mixing with the
     # softmax probability; "legacy": the raw logit is mixed in (official behaviour).
     score_mode: str = "sigmoid"
+    # Move the previous box with the camera before each search crop: the background's
+    # frame-to-frame similarity (LK + RANSAC, tracking/camera_motion.py). A drone's pans
+    # and gusts otherwise throw the target out of the search region.
+    camera_motion: bool = False
 
     def __post_init__(self):
         if self.score_mode not in ("sigmoid", "legacy"):
             raise TdaError(f"track.score_mode must be 'sigmoid' or 'legacy', got {self.score_mode!r}")
         if self.ratio_lr is not None and not 0.0 <= self.ratio_lr <= 1.0:
             raise TdaError(f"track.ratio_lr must be in [0, 1] or null, got {self.ratio_lr!r}")
+        if not isinstance(self.camera_motion, bool):
+            # --set camera_motion=1, as `tdatrack tune` prints a switch
+            if self.camera_motion not in (0, 1):
+                raise TdaError(f"track.camera_motion must be true or false, got {self.camera_motion!r}")
+            self.camera_motion = bool(self.camera_motion)
 
 
 @dataclass

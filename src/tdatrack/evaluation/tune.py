@@ -33,10 +33,26 @@ from ..fileio import atomic_write_text
 
 METRICS = ("success", "precision", "norm_precision")
 _HINTS = typing.get_type_hints(TrackConfig)  # resolved types, not the annotations' text
-# the numeric TrackConfig fields; score_mode is a switch, not a search dimension
-TUNABLE = tuple(f.name for f in dataclasses.fields(TrackConfig) if _HINTS[f.name] in (float, float | None))
+# the numeric TrackConfig fields and the on/off ones (searched as 0/1); score_mode picks a
+# convention, not a search dimension
+SWITCHES = tuple(f.name for f in dataclasses.fields(TrackConfig) if _HINTS[f.name] is bool)
+TUNABLE = tuple(f.name for f in dataclasses.fields(TrackConfig)
+                if _HINTS[f.name] in (float, float | None) or f.name in SWITCHES)
 # those whose default None selects the official behaviour: a trial leaves them out unless it searches them
 OPTIONAL = tuple(k for k in TUNABLE if _HINTS[k] == float | None)
+
+
+def normalise(params: dict[str, float]) -> dict[str, float]:
+    """A trial's values with the switches that are off left out (as an unset optional value
+    is): the trial that only adds ``camera_motion=0`` is the reference trial, not a new one."""
+    return {k: v for k, v in params.items() if not (k in SWITCHES and not v)}
+
+
+def applied(params: dict[str, float]) -> dict:
+    """A trial's values as TrackConfig fields: every optional one (None when left out) and
+    every switch (off when left out) set, so one trial's values leave no trace in the next."""
+    full = {**dict.fromkeys(OPTIONAL), **dict.fromkeys(SWITCHES, 0.0), **params}
+    return {k: bool(v) if k in SWITCHES else v for k, v in full.items()}
 
 
 @dataclass(frozen=True)
@@ -80,6 +96,15 @@ def parse_dimension(text: str) -> Dimension:
             raise TdaError(f"{where}: {s!r} is not finite")
         return v
 
+    if name in SWITCHES:
+        words = {"0": 0.0, "1": 1.0, "false": 0.0, "true": 1.0, "off": 0.0, "on": 1.0}
+        try:
+            values = tuple(dict.fromkeys(words[s.strip().lower()] for s in raw.split(",") if s.strip()))
+        except KeyError as exc:
+            raise TdaError(f"{where}: {name} is on or off: give 0,1 (or false,true), not {exc.args[0]!r}") from None
+        if not values:
+            raise TdaError(f"{where}: no values")
+        return Dimension(name, values=values)
     if ":" in raw:
         parts = raw.split(":")
         log = len(parts) == 3 and parts[2].strip() == "log"
@@ -182,10 +207,7 @@ def _write_csv(path: Path, trials: list[Trial]) -> None:
 def _track(tracker, params: dict, seq, out: Path) -> None:
     from .runner import run_sequence
 
-    # params holds every tunable value (an optional one it leaves out is None), so the previous
-    # trial's leave no trace
-    full = {**dict.fromkeys(OPTIONAL), **params}
-    tracker.config = dataclasses.replace(tracker.config, **full)  # the tracker reads it every frame
+    tracker.config = dataclasses.replace(tracker.config, **applied(params))  # read at every init and frame
     run_sequence(tracker, seq, out)
 
 
@@ -256,8 +278,9 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
     # a trial is a whole set of tunable values (the unsearched ones the checkpoint's), so searches
     # over different keys in one folder recognise the configurations they share
     # (an optional value at None stays out, so trial names do not change when one is added)
-    reference = {k: float(getattr(own, k)) for k in TUNABLE if getattr(own, k) is not None}
-    params_of = {trial_id(p): p for p in [reference] + [{**reference, **p} for p in candidates(space, trials, seed)]}
+    reference = normalise({k: float(getattr(own, k)) for k in TUNABLE if getattr(own, k) is not None})
+    params_of = {trial_id(p): p for p in
+                 [reference] + [normalise({**reference, **p}) for p in candidates(space, trials, seed)]}
     index = {tid: k for k, tid in enumerate(params_of)}
 
     out = Path(out)
@@ -279,8 +302,8 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
         preds = read_box_files([folder / f"{n}.txt" for n in names], 4, "result")
         r = evaluate_tracker(tid, gts, preds, protocol, names, absent, _cache=cache)
         trial = Trial(tid, params, r.success(), r.precision(), r.norm_precision(), _mean_fps(folder, names))
-        label = ", ".join(f"{d.name}={params[d.name]:g}" if d.name in params else f"{d.name}=official"
-                          for d in space)
+        label = ", ".join(f"{d.name}={params[d.name]:g}" if d.name in params
+                          else f"{d.name}={'0' if d.name in SWITCHES else 'official'}" for d in space)
         own_tag = " (the checkpoint's own values)" if index[tid] == 0 else ""
         log(f"trial {index[tid] + 1}/{len(params_of)}{own_tag}: {label}: success {trial.success:.3f}  "
             f"precision {trial.precision:.3f}  norm. precision {trial.norm_precision:.3f}")
@@ -323,13 +346,17 @@ def save_tuned(checkpoint: str, params: dict[str, float], target: str | Path, no
     from ..models.zoo import resolve_checkpoint
 
     state, config, meta = load_checkpoint(resolve_checkpoint(checkpoint))
-    config = dataclasses.replace(config, track=dataclasses.replace(config.track, **params))
+    values = {k: bool(v) if k in SWITCHES else v for k, v in params.items()}  # only what changed
+    config = dataclasses.replace(config, track=dataclasses.replace(config.track, **values))
     return save_checkpoint(target, state, config, {**meta, "tuned": {"params": params, **(note or {})}})
 
 
 def changed(params: dict[str, float], reference: dict[str, float]) -> dict[str, float]:
     """The values of ``params`` that differ from ``reference``."""
-    return {k: v for k, v in params.items() if not math.isclose(v, reference.get(k, math.nan), abs_tol=1e-9)}
+    keys = dict.fromkeys([*params, *(k for k in reference if k in SWITCHES)])
+    default = lambda k: 0.0 if k in SWITCHES else math.nan  # noqa: E731 (a switch left out is off)
+    return {k: params.get(k, default(k)) for k in keys
+            if not math.isclose(params.get(k, default(k)), reference.get(k, default(k)), abs_tol=1e-9)}
 
 
 def format_trials(result: TuneResult, top: int = 10) -> str:
@@ -338,7 +365,8 @@ def format_trials(result: TuneResult, top: int = 10) -> str:
     rows = []
     for t in result.trials[:top]:
         tag = t.id + (" *" if t.id == result.reference.id else "")
-        rows.append([tag] + [f"{t.params[k]:g}" if t.params.get(k) is not None else "-" for k in keys]
+        value = lambda k: t.params.get(k, 0.0 if k in SWITCHES else None)  # noqa: E731
+        rows.append([tag] + [f"{value(k):g}" if value(k) is not None else "-" for k in keys]
                     + [f"{t.success:.3f}", f"{t.precision:.3f}", f"{t.norm_precision:.3f}"])
     widths = [max(len(r[i]) for r in rows + [head]) for i in range(len(head))]
     line = lambda r: "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))

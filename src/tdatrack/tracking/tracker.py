@@ -17,6 +17,7 @@ import torch
 from ..config import TrackConfig, TrackerConfig
 from ..errors import TdaError
 from ..geometry import Geometry, decode_loc
+from .camera_motion import CameraMotion, move_box
 from .crop import channel_mean, context_size, get_subwindow
 
 
@@ -96,6 +97,7 @@ class Tracker:
                 self.engine = FastStep(self.model, dtype=torch.bfloat16 if precision == "bf16" else torch.float32)
         self.window = self.geometry.hanning().reshape(-1)
         self.state = None
+        self.camera: CameraMotion | None = None
         self.last: dict = {}
         self.timings: dict[str, float] = {}
 
@@ -164,6 +166,10 @@ class Tracker:
         else:
             self.state = self.model.init_state(self.model.template_features(zt), xt)
         self.image_shape = image.shape
+        self.camera = None
+        if self.config.camera_motion:
+            self.camera = CameraMotion()
+            self.camera.reset(image)
 
     @torch.inference_mode()
     def track(self, image: np.ndarray) -> tuple[tuple[float, float, float, float], float]:
@@ -172,6 +178,12 @@ class Tracker:
         t0 = time.perf_counter()
         image = _validate_image(image)
         c, geo = self.config, self.geometry
+        motion = None
+        if self.camera is not None:
+            motion = self.camera.update(image, (*self.center, *self.size))
+            if motion is not None:
+                self.center, self.size = move_box(motion, self.center, self.size)
+        tc = time.perf_counter()
         s_z = self._search_size(image.shape)
         scale_z = geo.exemplar_size / s_z
         s_x = s_z * geo.instance_size / geo.exemplar_size
@@ -186,10 +198,12 @@ class Tracker:
         cen = _numpy(out["cen"][0]).reshape(-1)
         loc = _numpy(out["loc"][0])
         t2 = time.perf_counter()
-        self.last = {"cls": cls, "cen": cen.reshape(1, *cls.shape[1:]), "loc": loc, "crop": crop}
+        self.last = {"cls": cls, "cen": cen.reshape(1, *cls.shape[1:]), "loc": loc, "crop": crop, "motion": motion}
         box, score = self._postprocess(cls, cen, loc, scale_z, image.shape)
         # seconds spent in each stage of this call (benchmarks read them)
-        self.timings = {"crop": t1 - t0, "network": t2 - t1, "post": time.perf_counter() - t2}
+        self.timings = {"crop": t1 - tc, "network": t2 - t1, "post": time.perf_counter() - t2}
+        if self.camera is not None:
+            self.timings["camera"] = tc - t0
         return box, score
 
     def _postprocess(self, cls, cen, loc, scale_z, image_shape):
