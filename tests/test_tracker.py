@@ -2,7 +2,6 @@ import math
 
 import numpy as np
 import pytest
-import torch
 
 from helpers import random_net, tiny_config
 from tdatrack.config import ModelConfig, TrackConfig

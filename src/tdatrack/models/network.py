@@ -69,7 +69,7 @@ def xcorr_depthwise_matmul(x: torch.Tensor, kernel: torch.Tensor) -> torch.Tenso
     from :func:`correlation_kernel`: no runtime-weight convolution, two operators
     (what the ONNX export writes by default)."""
     b, c, h, w = x.shape
-    kh, ow = kernel.shape[2] // w, kernel.shape[3]
+    kh = kernel.shape[2] // w
     oh = h - kh + 1
     rows = (torch.arange(oh).reshape(-1, 1) + torch.arange(kh).reshape(1, -1)).reshape(-1)
     return x[:, :, rows, :].reshape(b, c, oh, kh * w) @ kernel

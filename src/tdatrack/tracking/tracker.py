@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..config import TrackConfig, TrackerConfig
+from ..config import TrackConfig
 from ..errors import TdaError
 from ..geometry import Geometry, decode_loc
 from .camera_motion import CameraMotion, move_box
@@ -177,7 +177,7 @@ class Tracker:
             raise TdaError("Tracker.track called before Tracker.init")
         t0 = time.perf_counter()
         image = _validate_image(image)
-        c, geo = self.config, self.geometry
+        geo = self.geometry
         motion = None
         if self.camera is not None:
             motion = self.camera.update(image, (*self.center, *self.size))

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..config import ModelConfig, TrackConfig, from_dict, load, read_yaml, merge, apply_overrides
+from ..config import ModelConfig, TrackConfig, apply_overrides, from_dict, merge, read_yaml
 from ..data.sampler import AugmentConfig
 from ..errors import TdaError
 from ..models.discriminator import DiscriminatorConfig
