@@ -34,7 +34,7 @@ def _run(job):
             boxes[0] = seq.init_box
         else:
             boxes[i] = trk.track(image)[0]
-            cam.append(trk.timings["camera"])
+            cam.append(trk.timings.get("camera", 0.0))  # only timed when on
     return boxes, float(np.median(cam)) if cam else 0.0
 
 
