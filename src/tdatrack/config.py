@@ -71,7 +71,7 @@ class TrackConfig:
         if self.ratio_lr is not None and not 0.0 <= self.ratio_lr <= 1.0:
             raise TdaError(f"track.ratio_lr must be in [0, 1] or null, got {self.ratio_lr!r}")
         if not isinstance(self.camera_motion, bool):
-            # --set camera_motion=1, as `tdatrack tune` prints a switch
+            # 0/1: `--set camera_motion=1` as `tdatrack tune` prints it, and tune's own trials
             if self.camera_motion not in (0, 1):
                 raise TdaError(f"track.camera_motion must be true or false, got {self.camera_motion!r}")
             self.camera_motion = bool(self.camera_motion)

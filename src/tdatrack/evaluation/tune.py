@@ -42,17 +42,25 @@ TUNABLE = tuple(f.name for f in dataclasses.fields(TrackConfig)
 OPTIONAL = tuple(k for k in TUNABLE if _HINTS[k] == float | None)
 
 
+# what a key is when a trial leaves it out: an optional value the official behaviour (None), a
+# switch off (TrackConfig reads 0/1 as false/true)
+LEFT_OUT = {**dict.fromkeys(OPTIONAL), **dict.fromkeys(SWITCHES, 0.0)}
+
+
+def value(params: dict[str, float], key: str) -> float | None:
+    return params.get(key, LEFT_OUT.get(key))
+
+
 def normalise(params: dict[str, float]) -> dict[str, float]:
     """A trial's values with the switches that are off left out (as an unset optional value
     is): the trial that only adds ``camera_motion=0`` is the reference trial, not a new one."""
-    return {k: v for k, v in params.items() if not (k in SWITCHES and not v)}
+    return {k: v for k, v in params.items() if not (k in SWITCHES and v == LEFT_OUT[k])}
 
 
 def applied(params: dict[str, float]) -> dict:
-    """A trial's values as TrackConfig fields: every optional one (None when left out) and
-    every switch (off when left out) set, so one trial's values leave no trace in the next."""
-    full = {**dict.fromkeys(OPTIONAL), **dict.fromkeys(SWITCHES, 0.0), **params}
-    return {k: bool(v) if k in SWITCHES else v for k, v in full.items()}
+    """A trial's values as TrackConfig fields, every left-out one at its LEFT_OUT value, so one
+    trial's values leave no trace in the next."""
+    return {**LEFT_OUT, **params}
 
 
 @dataclass(frozen=True)
@@ -302,8 +310,8 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
         preds = read_box_files([folder / f"{n}.txt" for n in names], 4, "result")
         r = evaluate_tracker(tid, gts, preds, protocol, names, absent, _cache=cache)
         trial = Trial(tid, params, r.success(), r.precision(), r.norm_precision(), _mean_fps(folder, names))
-        label = ", ".join(f"{d.name}={params[d.name]:g}" if d.name in params
-                          else f"{d.name}={'0' if d.name in SWITCHES else 'official'}" for d in space)
+        label = ", ".join(f"{d.name}={value(params, d.name):g}" if value(params, d.name) is not None
+                          else f"{d.name}=official" for d in space)
         own_tag = " (the checkpoint's own values)" if index[tid] == 0 else ""
         log(f"trial {index[tid] + 1}/{len(params_of)}{own_tag}: {label}: success {trial.success:.3f}  "
             f"precision {trial.precision:.3f}  norm. precision {trial.norm_precision:.3f}")
@@ -346,27 +354,28 @@ def save_tuned(checkpoint: str, params: dict[str, float], target: str | Path, no
     from ..models.zoo import resolve_checkpoint
 
     state, config, meta = load_checkpoint(resolve_checkpoint(checkpoint))
-    values = {k: bool(v) if k in SWITCHES else v for k, v in params.items()}  # only what changed
-    config = dataclasses.replace(config, track=dataclasses.replace(config.track, **values))
+    config = dataclasses.replace(config, track=dataclasses.replace(config.track, **params))
     return save_checkpoint(target, state, config, {**meta, "tuned": {"params": params, **(note or {})}})
 
 
 def changed(params: dict[str, float], reference: dict[str, float]) -> dict[str, float]:
     """The values of ``params`` that differ from ``reference``."""
-    keys = dict.fromkeys([*params, *(k for k in reference if k in SWITCHES)])
-    default = lambda k: 0.0 if k in SWITCHES else math.nan  # noqa: E731 (a switch left out is off)
-    return {k: params.get(k, default(k)) for k in keys
-            if not math.isclose(params.get(k, default(k)), reference.get(k, default(k)), abs_tol=1e-9)}
+    def num(p, k):
+        v = value(p, k)
+        return math.nan if v is None else v
+
+    # the reference's keys too: a switch the best trial turns off is left out of its values
+    return {k: value(params, k) for k in dict.fromkeys([*params, *reference])
+            if not math.isclose(num(params, k), num(reference, k), abs_tol=1e-9)}
 
 
 def format_trials(result: TuneResult, top: int = 10) -> str:
-    keys = [k for k in TUNABLE if len({t.params.get(k) for t in result.trials}) > 1]  # what varies
+    keys = [k for k in TUNABLE if len({value(t.params, k) for t in result.trials}) > 1]  # what varies
     head = ["trial"] + keys + ["success", "prec@20", "norm.p"]
     rows = []
     for t in result.trials[:top]:
         tag = t.id + (" *" if t.id == result.reference.id else "")
-        value = lambda k: t.params.get(k, 0.0 if k in SWITCHES else None)  # noqa: E731
-        rows.append([tag] + [f"{value(k):g}" if value(k) is not None else "-" for k in keys]
+        rows.append([tag] + [f"{value(t.params, k):g}" if value(t.params, k) is not None else "-" for k in keys]
                     + [f"{t.success:.3f}", f"{t.precision:.3f}", f"{t.norm_precision:.3f}"])
     widths = [max(len(r[i]) for r in rows + [head]) for i in range(len(head))]
     line = lambda r: "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
