@@ -285,10 +285,29 @@ def test_frozen_parts_get_no_gradient(tmp_path):
     assert id(tr.model.backbone.block3[0].weight) not in opt_params
     assert all(not m.training for m in tr.model.backbone.modules() if isinstance(m, torch.nn.BatchNorm2d))
     tr.optimizer_step(logs)
-    # block1 and block2 stay frozen after the unfreeze epoch, block3 trains
+    # with the paper's train_layers block1 and block2 stay frozen after the unfreeze epoch
+    # (BN included), block3 trains
     tr._set_mode(5)
-    assert not tr.model.backbone.block1[0].weight.requires_grad
-    assert tr.model.backbone.block3[0].weight.requires_grad
+    bb = tr.model.backbone
+    assert not bb.block1[0].weight.requires_grad and not bb.block2[0].weight.requires_grad
+    assert not bb.block1[1].training and bb.block3[1].training
+    assert bb.block3[0].weight.requires_grad
+
+
+def test_a_network_trained_from_scratch_trains_block1_and_block2(tmp_path):
+    cfg = small_cfg(tmp_path, freeze_epochs=0)
+    cfg.optim.train_layers = list(load_train_config("cpu-tiny").optim.train_layers)
+    tr = Trainer(cfg, device="cpu", sets=sets(), progress=False)
+    tr._set_mode(0)
+    tr._build_optimizer(0)
+    bb = tr.model.backbone
+    before = bb.block1[0].weight.detach().clone(), bb.block1[1].running_mean.clone()
+    tr.optimizer_step(tr.step(_fixed_batch(tr, "source"), _fixed_batch(tr, "target")))
+    assert bb.block1[1].training and bb.block2[1].training
+    assert not torch.equal(before[0], bb.block1[0].weight)  # the conv learns
+    assert not torch.equal(before[1], bb.block1[1].running_mean)  # BN statistics follow the data
+    # the fine-tuning presets keep the paper's list: the day pre-training's blocks 1-2 stay fixed
+    assert load_train_config("tda-tiny").optim.train_layers == TrainConfig().optim.train_layers
 
 
 def test_resume_gives_the_same_weights(tmp_path):
@@ -387,6 +406,9 @@ def test_bad_training_input(tmp_path):
     with pytest.raises(TdaError, match="no usable track"):
         _clean_tracks(empty.videos, "empty")
     assert load_train_config("paper").optim.epochs == 25
+    bad = load_train_config("cpu-tiny", [f"out={tmp_path}", "optim.train_layers=[block1,blok3]"])
+    with pytest.raises(TdaError, match="optim.train_layers: unknown backbone layer.s. blok3"):
+        Trainer(bad, device="cpu", progress=False)
     # the baseline does not need (missing) target data
     base = load_train_config("cpu-tiny", [f"out={tmp_path}", "da.enabled=false",
                                           f"data.target.0.root={tmp_path / 'no-night'}"])

@@ -28,6 +28,9 @@ optim:
   encoder_lr: 0.005
   backbone_lr_mult: 1.0
   freeze_epochs: 0
+  # trained from scratch, so every backbone layer trains (the paper's list leaves out block1 and
+  # block2, which it loads pre-trained: here they would stay at their random initialisation)
+  train_layers: [block1, block2, block3, temporalconv1, b_f1, temporalconv2, b_f2]
   warmup_epochs: 1
   lr_end: 0.05
 da:

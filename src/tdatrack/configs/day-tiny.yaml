@@ -16,5 +16,9 @@ da:
 optim:
   epochs: 20
   iters_per_epoch: 100
+  # block1 and block2 stay at their random initialisation, as every shipped model was trained
+  # (cpu-tiny trains them): trained, the baseline scored level (val night 0.322 vs 0.326, day
+  # 0.418 vs 0.426) and TDA lower (0.331 vs 0.392, one seed; benchmarks/ablation.md)
+  train_layers: [block3, temporalconv1, b_f1, temporalconv2, b_f2]
 seed: 123456
 out: runs/day-tiny

@@ -30,5 +30,7 @@ optim:
   encoder_lr: 0.001
   warmup_epochs: 0
   lr_end: 0.25
+  # as the paper fine-tunes: block1 and block2 (trained by day-tiny) stay fixed
+  train_layers: [block3, temporalconv1, b_f1, temporalconv2, b_f2]
 seed: 123456
 out: runs/tda-tiny

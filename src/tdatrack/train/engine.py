@@ -105,6 +105,10 @@ class Trainer:
         self.micro = opt.batch_size // (self.world * opt.accumulate)
 
         self.model = TCTrackNet(cfg.model).to(self.device)
+        known = [n for n, _ in self.model.backbone.named_children()]
+        if unknown := [l for l in opt.train_layers if l not in known]:
+            raise TdaError(f"optim.train_layers: unknown backbone layer(s) {', '.join(unknown)} "
+                           f"(the layers are {', '.join(known)})")
         if cfg.pretrained:
             self._load_pretrained(cfg.pretrained)
         self.geo = self.model.geometry
@@ -188,16 +192,15 @@ class Trainer:
     def _frozen(self, epoch: int) -> tuple[set[str], set[str]]:
         """(frozen parameter names, names of modules whose BN runs in eval mode)."""
         cfg = self.cfg.optim
-        frozen = {n for n, _ in self.model.named_parameters() if n.startswith(("backbone.block1.", "backbone.block2."))}
-        bn_eval = {"backbone.block1", "backbone.block2"}
         if epoch < cfg.freeze_epochs:
-            frozen |= {n for n, _ in self.model.named_parameters()
-                       if n.startswith("backbone.") or n.startswith("grader.transformer.encoder.")}
-            bn_eval.add("backbone")
-        else:
-            layers = tuple(f"backbone.{l}." for l in cfg.train_layers)
-            frozen |= {n for n, _ in self.model.named_parameters() if n.startswith("backbone.") and not n.startswith(layers)}
-            bn_eval |= {f"backbone.{n}" for n, _ in self.model.backbone.named_children() if n not in cfg.train_layers}
+            frozen = {n for n, _ in self.model.named_parameters()
+                      if n.startswith("backbone.") or n.startswith("grader.transformer.encoder.")}
+            return frozen, {"backbone"}
+        # the backbone layers outside train_layers never train: the paper's block1 and block2,
+        # which come pre-trained; a network trained from scratch lists them (cpu-tiny)
+        layers = tuple(f"backbone.{l}." for l in cfg.train_layers)
+        frozen = {n for n, _ in self.model.named_parameters() if n.startswith("backbone.") and not n.startswith(layers)}
+        bn_eval = {f"backbone.{n}" for n, _ in self.model.backbone.named_children() if n not in cfg.train_layers}
         return frozen, bn_eval
 
     def _set_mode(self, epoch: int) -> None:
