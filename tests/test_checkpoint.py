@@ -70,7 +70,6 @@ def test_checkpoint_of_another_architecture_is_refused(tmp_path):
 
 
 def test_unknown_config_key_in_a_checkpoint_is_refused(tmp_path):
-    cfg = TrackerConfig(model=tiny_config())
     path = tmp_path / "m.pt"
     torch.save({"format": "tdatrack-checkpoint", "version": 1,
                 "config": {"model": {"exemplar_size": 95, "wings": 2}}, "state_dict": {}}, path)

@@ -2,7 +2,6 @@ import json
 import shutil
 
 import cv2
-import numpy as np
 import pytest
 
 from tdatrack.cli import main

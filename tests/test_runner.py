@@ -1,7 +1,6 @@
 import json
 
 import numpy as np
-import pytest
 
 from helpers import random_net, tiny_config
 from tdatrack.cli import main
