@@ -158,10 +158,6 @@ class TCTrackNet(nn.Module):
         # only) and "matmul" (Gather + MatMul on the kernel of ``correlation_kernel``,
         # which the state then holds instead of zf): the same maths as the ONNX export writes
         self.xcorr = "conv"
-        # the official code never trains block1/block2 (pre-trained); in training,
-        # optim.train_layers decides (a network trained from scratch trains them)
-        for p in list(self.backbone.block1.parameters()) + list(self.backbone.block2.parameters()):
-            p.requires_grad_(False)
 
     @property
     def hw(self) -> tuple[int, int]:
