@@ -420,6 +420,14 @@ def test_bad_training_input(tmp_path):
     with pytest.raises(TdaError, match="pretrained: checkpoint not found"):
         Trainer(tda, device="cpu", progress=False)
     assert load_train_config("tda-tiny").pretrained == load_train_config("baseline-tiny").pretrained != ""
+    # a shipped model's name is a valid start, as for --checkpoint
+    from tdatrack.models.checkpoint import load_checkpoint
+    from tdatrack.models.zoo import shipped_models
+
+    named = Trainer(load_train_config("tda-tiny", [f"out={tmp_path}", "pretrained=baseline-tiny"]), device="cpu",
+                    sets=sets(), progress=False)
+    shipped, _, _ = load_checkpoint(shipped_models()["baseline-tiny"])
+    assert torch.equal(named.model.state_dict()["backbone.block3.0.weight"], shipped["backbone.block3.0.weight"])
     assert not load_train_config("day-tiny").da.enabled
 
 

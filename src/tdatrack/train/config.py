@@ -81,7 +81,7 @@ class TrainConfig:
     loss: LossConfig = field(default_factory=LossConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
     da: DAConfig = field(default_factory=DAConfig)
-    pretrained: str = ""  # initial tracker weights (a tdatrack checkpoint or official .pth)
+    pretrained: str = ""  # initial tracker weights: a tdatrack checkpoint, an official .pth or a shipped model name
     seed: int = 123456
     out: str = "runs/train"
     log_every: int = 10

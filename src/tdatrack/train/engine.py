@@ -172,8 +172,10 @@ class Trainer:
     # ------------------------------------------------------------------ weights
     def _load_pretrained(self, path: str) -> None:
         from ..models.checkpoint import (_read_raw, check_state_dict, convert_official_state_dict, load_checkpoint)
+        from ..models.zoo import resolve_checkpoint
 
-        try:
+        try:  # a path, or the name of a shipped model (as --checkpoint takes)
+            path = str(resolve_checkpoint(path))
             raw = _read_raw(Path(path))
         except TdaError as exc:  # name the config key: the shipped fine-tuning presets point at day-tiny
             raise TdaError(f"pretrained: {exc}") from None
