@@ -12,7 +12,9 @@ from tdatrack.data.sampler import SampleDraw, TrackingSamples
 from tdatrack.data.train_sets import Track, TrainSet, Video
 from tdatrack.errors import TdaError
 from tdatrack.geometry import Geometry
+from tdatrack.models.checkpoint import load_checkpoint
 from tdatrack.models.discriminator import Discriminator, DiscriminatorConfig
+from tdatrack.models.zoo import shipped_models
 from tdatrack.train.config import TrainConfig, load_train_config
 from tdatrack.train.engine import Trainer
 from tdatrack.train.labels import make_labels
@@ -331,8 +333,6 @@ def test_resume_gives_the_same_weights(tmp_path):
 
     Tracker.from_checkpoint(tmp_path / "full" / "model.pt", device="cpu")
     # an epoch checkpoint of training is a tracking checkpoint too: its tracker half
-    from tdatrack.models.checkpoint import load_checkpoint
-
     sd_epoch, cfg_epoch, meta = load_checkpoint(tmp_path / "full" / "checkpoint_e3.pt")
     sd_model, cfg_model, _ = load_checkpoint(tmp_path / "full" / "model.pt")
     assert cfg_epoch == cfg_model and meta["epoch"] == 3
@@ -421,9 +421,6 @@ def test_bad_training_input(tmp_path):
         Trainer(tda, device="cpu", progress=False)
     assert load_train_config("tda-tiny").pretrained == load_train_config("baseline-tiny").pretrained != ""
     # a shipped model's name is a valid start, as for --checkpoint
-    from tdatrack.models.checkpoint import load_checkpoint
-    from tdatrack.models.zoo import shipped_models
-
     named = Trainer(load_train_config("tda-tiny", [f"out={tmp_path}", "pretrained=baseline-tiny"]), device="cpu",
                     sets=sets(), progress=False)
     shipped, _, _ = load_checkpoint(shipped_models()["baseline-tiny"])

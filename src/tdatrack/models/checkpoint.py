@@ -69,7 +69,11 @@ def _read_raw(path: Path) -> dict:
 def load_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], TrackerConfig, dict]:
     """(state_dict, config, meta) of a project checkpoint."""
     path = Path(path)
-    raw = _read_raw(path)
+    return checkpoint_from_raw(_read_raw(path), path)
+
+
+def checkpoint_from_raw(raw: Any, path: Path) -> tuple[dict[str, torch.Tensor], TrackerConfig, dict]:
+    """:func:`load_checkpoint` on contents already read (``path`` names them in errors)."""
     if isinstance(raw, dict) and raw.get("format") == "tdatrack-train":
         # a training checkpoint (checkpoint_eK.pt, last.pt): its tracker half
         cfg = raw.get("config", {})

@@ -171,19 +171,20 @@ class Trainer:
 
     # ------------------------------------------------------------------ weights
     def _load_pretrained(self, path: str) -> None:
-        from ..models.checkpoint import (_read_raw, check_state_dict, convert_official_state_dict, load_checkpoint)
+        from ..models.checkpoint import (_read_raw, check_state_dict, checkpoint_from_raw,
+                                         convert_official_state_dict)
         from ..models.zoo import resolve_checkpoint
 
         try:  # a path, or the name of a shipped model (as --checkpoint takes)
-            path = str(resolve_checkpoint(path))
-            raw = _read_raw(Path(path))
+            src = resolve_checkpoint(path)
+            raw = _read_raw(src)
         except TdaError as exc:  # name the config key: the shipped fine-tuning presets point at day-tiny
             raise TdaError(f"pretrained: {exc}") from None
         if isinstance(raw, dict) and raw.get("format") == "tdatrack-checkpoint":
-            state, _, _ = load_checkpoint(path)
+            state, _, _ = checkpoint_from_raw(raw, src)  # parsed from the one read
         else:
-            state = convert_official_state_dict(raw, path)
-        check_state_dict(self.model.state_dict(), state, path)
+            state = convert_official_state_dict(raw, str(src))
+        check_state_dict(self.model.state_dict(), state, str(src))
         self.model.load_state_dict(state)
 
     @property
