@@ -2,8 +2,10 @@
 # Reproduces the shipped models tda-tiny and baseline-tiny, the ablation rows beside them
 # and their night scores (benchmarks/ablation.md):
 #   bash benchmarks/make_tiny_models.sh [WORKDIR]
-# Everything runs on the CPU (2 cores: the day pre-training about 45 min, then each row of the
-# ablation fine-tunes it: Baseline about 5 min, each DA row about 17 min); same seeds, same weights.
+# Everything runs on the CPU (2 cores: the day pre-training about 52 min, then each row of the
+# ablation fine-tunes it: Baseline about 8 min, TDA about 20 min); same seeds, same weights.
+# Sizes: cpu-tiny's 127-px template and 255-px search crop (until 2026-12-18 the pair shipped
+# at 103 / 199; benchmarks/ablation.md has both).
 # No stage uses the low-light augmentation (the presets set data.lowlight: 0.0): the baseline
 # is day-only, as in the paper.
 set -euo pipefail
@@ -30,26 +32,19 @@ tdatrack mine --videos data/synth-train/night/data_seq --prompt "object" --detec
     --gt data/synth-train/night --out data/mined --max-gap 20 --extrapolate 0 --legacy-post --association full-lk
 # the day pre-training every row starts from (TDA-Track fine-tunes a TCTrack trained by day)
 tdatrack train --config day-tiny out=runs/day-tiny
-# the four rows of Table III, each fine-tuning day-tiny with the same budget (the tda-tiny
-# recipe); Baseline and TDA are baseline-tiny and tda-tiny
+# Baseline and TDA, rows of Table III, each fine-tuning day-tiny with the same budget (the
+# tda-tiny recipe); seed 123456 is baseline-tiny and tda-tiny, seed 7 measures the spread.
+# --rows Baseline +OM +OM+TC TDA runs the whole table (recorded at 103 / 199 in ablation.md)
 python "$HERE/ablation.py" --train-day data/synth-train/day data/synth-train2/day --mined data/mined/crop511 \
-    --test data/synth-test24 --seeds 123456 --preset tda-tiny --work runs/ablation --peers csrt kcf \
-    --md ablation-rows.md
-# a second seed for every row (benchmarks/ablation.md; the seed-123456 rows are reused)
-python "$HERE/ablation.py" --train-day data/synth-train/day data/synth-train2/day --mined data/mined/crop511 \
-    --test data/synth-test24 --seeds 123456 7 --preset tda-tiny --work runs/ablation --peers csrt kcf \
-    --md ablation-seeds.md
-# each model's tracking hyper-parameters searched on the night validation scenes (a coarse grid,
-# then a finer one around its corner, in one folder: the best of both ships; the values are
-# recorded in the checkpoint, so `track`, `test` and `demo` use them). lr 0, a box that never
-# changes size, is left out: on these scenes it scores level with lr 0.02, but it cannot follow
-# a change of scale
+    --test data/synth-test24 --seeds 123456 7 --preset tda-tiny --work runs/ablation --rows Baseline TDA \
+    --peers csrt kcf --md ablation-seeds.md
+# each model's tracking hyper-parameters searched on the night validation scenes (a 12-trial
+# grid; the values are recorded in the checkpoint, so `track`, `test` and `demo` use them).
+# lr 0, a box that never changes size, is left out: it cannot follow a change of scale
 for row in TDA Baseline; do
   ck=runs/ablation/$row-s123456/model.pt
   tdatrack tune --checkpoint $ck --root data/synth-val24/night --out runs/tune-$row --workers 2 \
-      --space penalty_k=0.06,0.15,0.3 --space lr=0.05,0.15,0.3148 --space window_influence=0.3,0.44,0.55
-  tdatrack tune --checkpoint $ck --root data/synth-val24/night --out runs/tune-$row --workers 2 \
-      --space penalty_k=0.3,0.6 --space lr=0.02,0.05 --space window_influence=0.2,0.3,0.44 \
+      --space penalty_k=0.15,0.3,0.6 --space window_influence=0.3,0.44 --space lr=0.02,0.05 \
       --save runs/tune-$row/tuned.pt
 done
 cp runs/tune-TDA/tuned.pt tda-tiny.pt

@@ -4,19 +4,20 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from tdatrack.cli import main
+from tdatrack.data.synth import Scene
 from tdatrack.mining.detectors import box_iou
+from tdatrack.models.checkpoint import load_checkpoint
+from tdatrack.models.network import TCTrackNet
 from tdatrack.models.zoo import resolve_checkpoint, shipped_models
 from tdatrack.tracking.tracker import Tracker
 
 
-def _still_scene():
-    rng = np.random.default_rng(0)
-    yy, xx = np.mgrid[0:180, 0:320]
-    img = np.dstack([60 + 40 * np.sin(xx / 23.0) + 30 * np.cos(yy / 17.0)] * 3).astype(np.uint8)
-    img[75:105, 145:175] = rng.integers(0, 255, (30, 30, 3)).astype(np.uint8)
-    return img
+def _day_clip(frames=20):
+    scene = Scene(1, frames=frames, size=(320, 180))
+    return [scene.render(t, ("day",)) for t in range(frames)]
 
 
 def _iou(a, b):
@@ -24,21 +25,32 @@ def _iou(a, b):
                          np.array([[b[0], b[1], b[0] + b[2], b[1] + b[3]]]))[0, 0])
 
 
+def _mean_iou(tracker, clip):
+    tracker.init(clip[0].images["day"], tuple(clip[0].box))
+    ious = []
+    for f in clip[1:]:
+        box, score = tracker.track(f.images["day"])
+        assert 0 <= score <= 1
+        if np.isfinite(f.box[0]):
+            ious.append(_iou(box, f.box))
+    return float(np.mean(ious))
+
+
 def test_shipped_models_load_by_name():
     models = shipped_models()
     assert {"tda-tiny", "baseline-tiny"} <= set(models)
     assert resolve_checkpoint(None) == models["tda-tiny"]  # the default of track and test
+    clip = _day_clip()
+    # the same network untrained, with the same tracking values, as the reference
+    _, cfg, _ = load_checkpoint(models["tda-tiny"])
+    torch.manual_seed(0)
+    untrained = _mean_iou(Tracker(TCTrackNet(cfg.model).eval(), cfg.track, device="cpu"), clip)
     for name in ("tda-tiny", "baseline-tiny"):
         assert models[name].stat().st_size < 8 * 2 ** 20  # small enough to ship in the wheel
-        tracker = Tracker.from_checkpoint(name, device="cpu")
-        img = _still_scene()
-        tracker.init(img, (145, 75, 30, 30))
-        for _ in range(5):
-            box, score = tracker.track(img)
-        # a still textured patch on a textured background: the trained model stays on it
-        # (these tiny models are coarse: IoU 0.64 / 0.52 after 5 frames; an untrained one drifts off)
-        assert _iou(box, (145, 75, 30, 30)) > 0.4, box
-        assert 0 <= score <= 1
+        # a 20-frame synthetic day clip (a 18 x 14 px car): mean IoU 0.83 for both shipped
+        # models, 0.25 untrained (0.24-0.38 over five initialisations)
+        trained = _mean_iou(Tracker.from_checkpoint(name, device="cpu"), clip)
+        assert trained > 0.6 and trained > untrained + 0.3, (name, trained, untrained)
 
 
 def test_demo_writes_video_plots_and_scores(tmp_path, capsys):

@@ -1,8 +1,12 @@
-# A narrow network on smaller crops that trains on 2 CPU cores in well under an hour
-# on `tdatrack synth` data: day as the labelled source, mined night as the target.
+# A narrow network that trains on 2 CPU cores in well under an hour on `tdatrack synth`
+# data: day as the labelled source, mined night as the target.
 model:
-  exemplar_size: 103
-  instance_size: 199
+  # the paper's 127-px template (6 x 6 template features; 103 px gave 3 x 3, where the eight
+  # context cells outweigh the target) with a smaller search crop: 255 px, a 9 x 9 score grid
+  # (the paper: 287 px, 11 x 11). Night success, tda-tiny at 103 / 199 -> 127 / 255: 72 unseen
+  # scenes 0.378 -> 0.417, 24 unseen scenes 0.379 -> 0.377 (benchmarks/ablation.md)
+  exemplar_size: 127
+  instance_size: 255
   channels: [32, 64, 96, 96, 64]
   d_model: 64
   nhead: 4
@@ -17,7 +21,11 @@ data:
     - {kind: crop_cache, root: data/mined/crop511}
   num_prev: 3
   frame_range: 30
-  search: {shift: 40, scale: 0.18, blur: 0.2, color: 1.0}
+  search:
+    shift: 49  # 40 at a 103-px template, scaled with it
+    scale: 0.18
+    blur: 0.2
+    color: 1.0
   lowlight: 0.5  # half the labelled clips darkened: a net trained from scratch in minutes has no robust features
   workers: 2
 optim:
