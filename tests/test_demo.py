@@ -8,7 +8,7 @@ import torch
 
 from tdatrack.cli import main
 from tdatrack.data.synth import Scene
-from tdatrack.mining.detectors import box_iou
+from tdatrack.evaluation.metrics import per_frame
 from tdatrack.models.checkpoint import load_checkpoint
 from tdatrack.models.network import TCTrackNet
 from tdatrack.models.zoo import resolve_checkpoint, shipped_models
@@ -20,20 +20,16 @@ def _day_clip(frames=20):
     return [scene.render(t, ("day",)) for t in range(frames)]
 
 
-def _iou(a, b):
-    return float(box_iou(np.array([[a[0], a[1], a[0] + a[2], a[1] + a[3]]]),
-                         np.array([[b[0], b[1], b[0] + b[2], b[1] + b[3]]]))[0, 0])
-
-
 def _mean_iou(tracker, clip):
+    """Mean IoU over the frames after the first where the target is visible (NaN GT: hidden)."""
     tracker.init(clip[0].images["day"], tuple(clip[0].box))
-    ious = []
+    boxes = []
     for f in clip[1:]:
         box, score = tracker.track(f.images["day"])
         assert 0 <= score <= 1
-        if np.isfinite(f.box[0]):
-            ious.append(_iou(box, f.box))
-    return float(np.mean(ious))
+        boxes.append(box)
+    iou, _ = per_frame(np.array([f.box for f in clip[1:]]), np.array(boxes))
+    return float(np.nanmean(iou))
 
 
 def test_shipped_models_load_by_name():

@@ -171,7 +171,7 @@ class Trainer:
 
     # ------------------------------------------------------------------ weights
     def _load_pretrained(self, path: str) -> None:
-        from ..models.checkpoint import (_read_raw, check_state_dict, checkpoint_from_raw,
+        from ..models.checkpoint import (FORMAT, _read_raw, check_state_dict, checkpoint_from_raw,
                                          convert_official_state_dict)
         from ..models.zoo import resolve_checkpoint
 
@@ -180,7 +180,7 @@ class Trainer:
             raw = _read_raw(src)
         except TdaError as exc:  # name the config key: the shipped fine-tuning presets point at day-tiny
             raise TdaError(f"pretrained: {exc}") from None
-        if isinstance(raw, dict) and raw.get("format") == "tdatrack-checkpoint":
+        if isinstance(raw, dict) and raw.get("format") == FORMAT:
             state, _, _ = checkpoint_from_raw(raw, src)  # parsed from the one read
         else:
             state = convert_official_state_dict(raw, str(src))
