@@ -9,7 +9,7 @@ import torch.nn.functional as F
 from tdatrack.config import ModelConfig
 from tdatrack.models.network import TCTrackNet
 from tdatrack.tracking.engine import FastStep
-from tdatrack.tracking.winograd import WinogradConv2d, conv_tile, winograd_matrices, winograd_tile
+from tdatrack.tracking.winograd import WinogradConv2d, Workspace, conv_tile, winograd_matrices, winograd_tile
 
 
 @pytest.mark.parametrize("m,r", [(2, 3), (4, 3), (6, 3), (2, 5), (4, 5)])
@@ -80,3 +80,27 @@ def test_engine_uses_winograd_in_the_backbone_only_for_fp32_on_cpu():
     assert _count(FastStep(net, dtype=torch.bfloat16).net) == 0
     # the model itself is untouched
     assert _count(net) == 0 and net.backbone.temporalconv1.fast_conv is None
+
+
+def test_shared_workspace_reuse_keeps_results_and_earlier_outputs():
+    g = torch.Generator().manual_seed(5)
+    ws = Workspace()
+    w1, b1 = torch.randn(32, 16, 5, 5, generator=g) / 20, torch.randn(32, generator=g)
+    w2 = torch.randn(24, 32, 3, 3, generator=g) / 17
+    big, small = WinogradConv2d(w1, b1, 0, 4, ws), WinogradConv2d(w2, None, 1, 4, ws)
+    xs = [torch.randn(1, 16, s, s, generator=g) for s in (29, 21, 29)]
+    outs = []
+    for x in xs:  # alternating shapes and convs through the same two scratch buffers
+        y = big(x)
+        outs.append((y, small(y)))
+    for x, (y, z) in zip(xs, outs):  # outputs kept from earlier calls were not overwritten
+        ref = F.conv2d(x, w1, b1)
+        assert torch.allclose(y, ref, atol=1e-4)
+        assert torch.allclose(z, F.conv2d(ref, w2, None, padding=1), atol=1e-4)
+    assert len(ws._bufs) == 2  # one pair of buffers for both convs
+
+
+def test_refuses_inputs_that_need_gradients():
+    conv = WinogradConv2d(torch.randn(20, 12, 3, 3), None, 1, 4)
+    with pytest.raises(ValueError, match="inference"):
+        conv(torch.randn(1, 12, 10, 10, requires_grad=True))

@@ -26,7 +26,7 @@ import torch.nn.functional as F
 
 from ..models.backbone import TemporalAdaptiveConv
 from ..models.network import TCTrackNet, TrackState
-from .winograd import WinogradConv2d, conv_tile, winograd_tile
+from .winograd import WinogradConv2d, Workspace, conv_tile, winograd_tile
 
 
 def _fold(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> nn.Conv2d:
@@ -93,15 +93,17 @@ def lower_precision(net: TCTrackNet, dtype: torch.dtype) -> TCTrackNet:
 def use_winograd(net: nn.Module) -> None:
     """Swap every conv that :mod:`.winograd` accepts for its Winograd form (in place,
     after folding). Pass the backbone: on the small output grid of the heads (a few
-    tiles) the batched GEMM is too short to pay."""
+    tiles) the batched GEMM is too short to pay. The convs run one after the other and
+    share one scratch :class:`.winograd.Workspace`."""
+    workspace = Workspace()
     for module in list(net.modules()):
         if isinstance(module, TemporalAdaptiveConv):
             tile = winograd_tile(module.weight.shape[-1], module.in_channels, module.out_channels)
             if tile is not None:
-                module.fast_conv = WinogradConv2d(module.weight, None, 0, tile)
+                module.fast_conv = WinogradConv2d(module.weight, None, 0, tile, workspace)
         for name, child in module.named_children():
             if isinstance(child, nn.Conv2d) and (tile := conv_tile(child)) is not None:
-                setattr(module, name, WinogradConv2d.from_conv(child, tile))
+                setattr(module, name, WinogradConv2d.from_conv(child, tile, workspace))
 
 
 def fuse_for_inference(model: TCTrackNet, channels_last: bool = True,

@@ -45,15 +45,40 @@ def winograd_matrices(m: int, r: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return a_t.T.copy(), g, np.linalg.inv(vander).T.copy()
 
 
+class Workspace:
+    """Scratch memory the Winograd convs of one network share (they run one after the
+    other): two flat buffers that grow to the largest conv's stages and are then reused.
+
+    Fresh multi-megabyte temporaries every frame go through glibc's mmap path whenever
+    its adaptive threshold has been reset (another library's frees, other trackers in
+    the process), and then every frame pays page faults on about 100 MB: measured 77
+    against 53 ms a frame. Reusing the buffers makes the speed independent of that.
+    """
+
+    def __init__(self):
+        self._bufs: dict[tuple, torch.Tensor] = {}
+
+    def get(self, slot: int, numel: int, like: torch.Tensor) -> torch.Tensor:
+        key = (slot, like.dtype, like.device)
+        buf = self._bufs.get(key)
+        if buf is None or buf.numel() < numel:
+            buf = self._bufs[key] = like.new_empty(numel)
+        return buf[:numel]
+
+
 class WinogradConv2d(nn.Module):
     """``F.conv2d(x, weight, bias, padding=padding)`` (stride 1) by F(tile, r).
 
     Takes and returns NCHW tensors; the output has channels-last strides (what the
-    rest of the fast engine uses; a cropped view where the tiles overhang).
+    rest of the fast engine uses; a cropped view where the tiles overhang). Inference
+    only: the intermediate stages are written into a reused :class:`Workspace`.
     """
 
-    def __init__(self, weight: torch.Tensor, bias: torch.Tensor | None = None, padding: int = 0, tile: int = 4):
+    def __init__(self, weight: torch.Tensor, bias: torch.Tensor | None = None, padding: int = 0, tile: int = 4,
+                 workspace: Workspace | None = None):
         super().__init__()
+        self.workspace = workspace if workspace is not None else Workspace()
+        self._padded: dict[tuple, torch.Tensor] = {}  # zero-bordered input buffer per input shape
         k, c, r, r2 = weight.shape
         if r != r2:
             raise ValueError(f"square kernels only, got {r}x{r2}")
@@ -63,15 +88,17 @@ class WinogradConv2d(nn.Module):
         w = weight.detach().double().cpu().numpy()
         u = np.einsum("ik,ockl,jl->ijco", g, w, g).reshape(self.n * self.n, c, k)
         dev = weight.device
-        self.register_buffer("u", torch.from_numpy(u).float().to(dev))  # (n², Cin, Cout)
+        # row-major (n², Cin, Cout): MKL's batched GEMM runs 10-15 % faster on it than on
+        # the transposed strides einsum leaves
+        self.register_buffer("u", torch.from_numpy(u).float().contiguous().to(dev))
         self.register_buffer("bt", torch.from_numpy(b_t).float().to(dev))  # (n, n)
         self.register_buffer("at", torch.from_numpy(a_t).float().to(dev))  # (m, n)
         b = bias.detach().float() if bias is not None else torch.zeros(k, device=dev)
         self.register_buffer("bias", b.clone())
 
     @classmethod
-    def from_conv(cls, conv: nn.Conv2d, tile: int = 4) -> "WinogradConv2d":
-        return cls(conv.weight, conv.bias, conv.padding[0], tile)
+    def from_conv(cls, conv: nn.Conv2d, tile: int = 4, workspace: Workspace | None = None) -> "WinogradConv2d":
+        return cls(conv.weight, conv.bias, conv.padding[0], tile, workspace)
 
     def forward(self, x: torch.Tensor, bias: torch.Tensor | None = None) -> torch.Tensor:
         """``bias``: a per-sample bias (N, Cout) instead of the module's own (the temporal
@@ -81,19 +108,35 @@ class WinogradConv2d(nn.Module):
         ho, wo = h + 2 * p - r + 1, w + 2 * p - r + 1
         th, tw = -(-ho // m), -(-wo // m)
         hp, wp = th * m + r - 1, tw * m + r - 1
-        # channels-last, padded so that the tiles cover the output exactly
-        xh = F.pad(x.permute(0, 2, 3, 1), (0, 0, p, wp - w - p, p, hp - h - p)).contiguous()
+        tiles_n, k = n_ * th * tw, self.out_channels
+        if x.requires_grad:
+            raise ValueError("WinogradConv2d is for inference: its in-place passes record no gradients")
+        # channels-last, padded so that the tiles cover the output exactly; the border
+        # stays zero between calls, only the interior is written
+        key = (n_, c, h, w, x.dtype, x.device)
+        xh = self._padded.get(key)
+        if xh is None:
+            xh = self._padded[key] = x.new_zeros(n_, hp, wp, c)
+        xh[:, p:p + h, p:p + w].copy_(x.permute(0, 2, 3, 1))
         tiles = xh.as_strided((n, n, n_, th, tw, c), (wp * c, c, hp * wp * c, m * wp * c, m * c, 1))
-        tiles_n = n_ * th * tw
+        # two buffers in turn: tiles → rows → v → prod → cols → y
+        a = self.workspace.get(0, max(n * n * tiles_n * c, n * m * tiles_n * k), x)
+        b = self.workspace.get(1, n * n * tiles_n * max(c, k), x)
+        t = a[: n * n * tiles_n * c]
+        t.view(n, n, n_, th, tw, c).copy_(tiles)
         # the 2-D transforms one axis at a time: 2n multiply-adds per element instead of the
         # Kronecker product's n² (F(4x4, 5x5): 16 instead of 64)
-        rows = (self.bt @ tiles.reshape(n, n * tiles_n * c)).view(n, n, tiles_n * c)
-        v = torch.matmul(self.bt, rows).view(n * n, tiles_n, c)
-        prod = torch.bmm(v, self.u)  # (n², tiles, Cout)
-        k = self.out_channels
-        cols = torch.matmul(self.at, prod.view(n, n, tiles_n * k))  # (n, m, tiles * Cout)
-        y = (self.at @ cols.view(n, m * tiles_n * k)).view(m, m, n_, th, tw, k)
-        # the bias add is the pass that gathers the tiles into image order
+        rows = torch.mm(self.bt, t.view(n, -1), out=b[: n * n * tiles_n * c].view(n, -1))
+        v = torch.matmul(self.bt, rows.view(n, n, -1), out=t.view(n, n, -1))
+        prod = torch.bmm(v.view(n * n, tiles_n, c), self.u, out=b[: n * n * tiles_n * k].view(n * n, tiles_n, k))
+        cols = torch.matmul(self.at, prod.view(n, n, -1), out=a[: n * m * tiles_n * k].view(n, m, -1))
+        y = torch.mm(self.at, cols.view(n, -1), out=b[: m * m * tiles_n * k].view(m, -1))
+        return self._gather(y.view(m, m, n_, th, tw, k), bias, ho, wo)
+
+    def _gather(self, y: torch.Tensor, bias: torch.Tensor | None, ho: int, wo: int) -> torch.Tensor:
+        # the bias add is the pass that gathers the tiles into image order (a fresh
+        # tensor: the caller may keep it)
+        m, _, n_, th, tw, k = y.shape
         out = y.new_empty(n_, th, m, tw, m, k)
         b = self.bias if bias is None else bias.reshape(n_, 1, 1, 1, 1, k)
         y = torch.add(y.permute(2, 3, 0, 4, 1, 5), b, out=out).view(n_, th * m, tw * m, k)
