@@ -425,6 +425,13 @@ def test_bad_training_input(tmp_path):
                     sets=sets(), progress=False)
     shipped, _, _ = load_checkpoint(shipped_models()["baseline-tiny"])
     assert torch.equal(named.model.state_dict()["backbone.block3.0.weight"], shipped["backbone.block3.0.weight"])
+    # so is another run's training checkpoint (last.pt, checkpoint_eK.pt): its tracker half
+    with torch.no_grad():
+        named.model.backbone.block3[0].weight.add_(1.0)
+    torch.save(named._state(1), tmp_path / "last-of-another-run.pt")
+    cont = Trainer(load_train_config("tda-tiny", [f"out={tmp_path / 'next'}", f"pretrained={tmp_path / 'last-of-another-run.pt'}"]),
+                   device="cpu", sets=sets(), progress=False)
+    assert torch.equal(cont.model.state_dict()["backbone.block3.0.weight"], shipped["backbone.block3.0.weight"] + 1.0)
     assert not load_train_config("day-tiny").da.enabled
 
 

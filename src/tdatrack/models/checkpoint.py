@@ -20,6 +20,7 @@ from ..errors import TdaError
 from ..fileio import atomic_write  # noqa: F401  (re-exported: callers import it from here)
 
 FORMAT = "tdatrack-checkpoint"
+TRAIN_FORMAT = "tdatrack-train"  # what `tdatrack train` writes every epoch (checkpoint_eK.pt, last.pt)
 VERSION = 1
 
 # modules the official network registers but never calls (spec §1.2)
@@ -74,7 +75,7 @@ def load_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], TrackerC
 
 def checkpoint_from_raw(raw: Any, path: Path) -> tuple[dict[str, torch.Tensor], TrackerConfig, dict]:
     """:func:`load_checkpoint` on contents already read (``path`` names them in errors)."""
-    if isinstance(raw, dict) and raw.get("format") == "tdatrack-train":
+    if isinstance(raw, dict) and raw.get("format") == TRAIN_FORMAT:
         # a training checkpoint (checkpoint_eK.pt, last.pt): its tracker half
         cfg = raw.get("config", {})
         config = from_dict(TrackerConfig, {k: cfg[k] for k in ("model", "track") if k in cfg}, f"{path} config")

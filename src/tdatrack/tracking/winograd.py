@@ -103,14 +103,14 @@ class WinogradConv2d(nn.Module):
     def forward(self, x: torch.Tensor, bias: torch.Tensor | None = None) -> torch.Tensor:
         """``bias``: a per-sample bias (N, Cout) instead of the module's own (the temporal
         conv's per-frame bias), added in the same pass."""
+        if x.requires_grad:
+            raise ValueError("WinogradConv2d is for inference: its in-place passes record no gradients")
         n_, c, h, w = x.shape
         m, r, n, p = self.m, self.r, self.n, self.padding
         ho, wo = h + 2 * p - r + 1, w + 2 * p - r + 1
         th, tw = -(-ho // m), -(-wo // m)
         hp, wp = th * m + r - 1, tw * m + r - 1
         tiles_n, k = n_ * th * tw, self.out_channels
-        if x.requires_grad:
-            raise ValueError("WinogradConv2d is for inference: its in-place passes record no gradients")
         # channels-last, padded so that the tiles cover the output exactly; the border
         # stays zero between calls, only the interior is written
         key = (n_, c, h, w, x.dtype, x.device)

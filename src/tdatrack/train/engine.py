@@ -38,7 +38,7 @@ import torch.nn as nn
 
 from ..config import TrackerConfig, to_dict
 from ..errors import TdaError
-from ..models.checkpoint import atomic_write, save_checkpoint
+from ..models.checkpoint import TRAIN_FORMAT, atomic_write, save_checkpoint
 from ..models.discriminator import Discriminator
 from ..models.network import TCTrackNet
 from .config import TrainConfig
@@ -180,7 +180,8 @@ class Trainer:
             raw = _read_raw(src)
         except TdaError as exc:  # name the config key: the shipped fine-tuning presets point at day-tiny
             raise TdaError(f"pretrained: {exc}") from None
-        if isinstance(raw, dict) and raw.get("format") == FORMAT:
+        if isinstance(raw, dict) and raw.get("format") in (FORMAT, TRAIN_FORMAT):
+            # a tracking checkpoint, or another run's training checkpoint (its tracker half)
             state, _, _ = checkpoint_from_raw(raw, src)  # parsed from the one read
         else:
             state = convert_official_state_dict(raw, str(src))
@@ -412,7 +413,7 @@ class Trainer:
     # ------------------------------------------------------------------ checkpoints
     def _state(self, epoch: int) -> dict:
         return {
-            "format": "tdatrack-train", "epoch": epoch, "config": to_dict(self.cfg),
+            "format": TRAIN_FORMAT, "epoch": epoch, "config": to_dict(self.cfg),
             "model": {k: v.detach().cpu() for k, v in self.model.state_dict().items()},
             "discriminators": {k: v.detach().cpu() for k, v in self.discs.state_dict().items()},
             "optimizer": self.opt.state_dict() if self.opt is not None else {},
@@ -445,7 +446,7 @@ class Trainer:
             state = torch.load(str(path), map_location="cpu", weights_only=True)
         except Exception as exc:
             raise TdaError(f"cannot read {path}: {str(exc).splitlines()[0][:120]}") from None
-        if state.get("format") != "tdatrack-train":
+        if state.get("format") != TRAIN_FORMAT:
             raise TdaError(f"{path} is not a tdatrack training checkpoint")
         self.model.load_state_dict(state["model"])
         if self.da and state.get("discriminators"):
