@@ -114,7 +114,7 @@ def night_accuracy(net, track, onnx_dir, threads, root: Path, sequences: int, fr
         "onnx-fp32": lambda: Tracker(None, track, engine=OnnxEngine(onnx_dir, "fp32", threads=threads)),
         "onnx-int8": lambda: Tracker(None, track, engine=OnnxEngine(onnx_dir, "int8", threads=threads)),
     }
-    boxes, raw = {}, {}
+    boxes = {}
     for name, make in variants.items():
         boxes[name] = []
         for s in seqs:
