@@ -90,6 +90,21 @@ def checkpoint_from_raw(raw: Any, path: Path) -> tuple[dict[str, torch.Tensor], 
     return raw["state_dict"], config, raw.get("meta", {})
 
 
+def is_project_checkpoint(raw: Any) -> bool:
+    """Contents written by tdatrack: a tracking checkpoint or a training one."""
+    return isinstance(raw, dict) and raw.get("format") in (FORMAT, TRAIN_FORMAT)
+
+
+def load_weights(path: str | Path) -> dict[str, torch.Tensor]:
+    """The tracker's state_dict from any checkpoint tdatrack reads: a project one
+    (tracking, or a training run's tracker half) or official TDA-Track / TCTrack weights."""
+    path = Path(path)
+    raw = _read_raw(path)
+    if is_project_checkpoint(raw):
+        return checkpoint_from_raw(raw, path)[0]
+    return convert_official_state_dict(raw, str(path))
+
+
 def build_model(state_dict: dict[str, torch.Tensor], config: TrackerConfig, source: str = "checkpoint"):
     """The network for ``config`` with ``state_dict`` loaded strictly, shapes checked."""
     from .network import TCTrackNet
@@ -154,7 +169,7 @@ def official_config(**track_overrides) -> TrackerConfig:
 def convert_official(src: str | Path, dst: str | Path, meta: dict | None = None) -> Path:
     src = Path(src)
     raw = _read_raw(src)
-    if isinstance(raw, dict) and raw.get("format") == FORMAT:
+    if is_project_checkpoint(raw):
         raise TdaError(f"{src} is already a tdatrack checkpoint")
     state = convert_official_state_dict(raw, str(src))
     config = official_config()

@@ -130,15 +130,12 @@ class WinogradConv2d(nn.Module):
         prod = torch.bmm(v.view(n * n, tiles_n, c), self.u, out=b[: n * n * tiles_n * k].view(n * n, tiles_n, k))
         cols = torch.matmul(self.at, prod.view(n, n, -1), out=a[: n * m * tiles_n * k].view(n, m, -1))
         y = torch.mm(self.at, cols.view(n, -1), out=b[: m * m * tiles_n * k].view(m, -1))
-        return self._gather(y.view(m, m, n_, th, tw, k), bias, ho, wo)
-
-    def _gather(self, y: torch.Tensor, bias: torch.Tensor | None, ho: int, wo: int) -> torch.Tensor:
+        y = y.view(m, m, n_, th, tw, k)
         # the bias add is the pass that gathers the tiles into image order (a fresh
         # tensor: the caller may keep it)
-        m, _, n_, th, tw, k = y.shape
         out = y.new_empty(n_, th, m, tw, m, k)
-        b = self.bias if bias is None else bias.reshape(n_, 1, 1, 1, 1, k)
-        y = torch.add(y.permute(2, 3, 0, 4, 1, 5), b, out=out).view(n_, th * m, tw * m, k)
+        bias = self.bias if bias is None else bias.reshape(n_, 1, 1, 1, 1, k)
+        y = torch.add(y.permute(2, 3, 0, 4, 1, 5), bias, out=out).view(n_, th * m, tw * m, k)
         if th * m != ho or tw * m != wo:
             y = y[:, :ho, :wo]
         return y.permute(0, 3, 1, 2)

@@ -171,20 +171,14 @@ class Trainer:
 
     # ------------------------------------------------------------------ weights
     def _load_pretrained(self, path: str) -> None:
-        from ..models.checkpoint import (FORMAT, _read_raw, check_state_dict, checkpoint_from_raw,
-                                         convert_official_state_dict)
+        from ..models.checkpoint import check_state_dict, load_weights
         from ..models.zoo import resolve_checkpoint
 
-        try:  # a path, or the name of a shipped model (as --checkpoint takes)
+        try:  # a path or the name of a shipped model (as --checkpoint takes); any checkpoint kind
             src = resolve_checkpoint(path)
-            raw = _read_raw(src)
+            state = load_weights(src)
         except TdaError as exc:  # name the config key: the shipped fine-tuning presets point at day-tiny
             raise TdaError(f"pretrained: {exc}") from None
-        if isinstance(raw, dict) and raw.get("format") in (FORMAT, TRAIN_FORMAT):
-            # a tracking checkpoint, or another run's training checkpoint (its tracker half)
-            state, _, _ = checkpoint_from_raw(raw, src)  # parsed from the one read
-        else:
-            state = convert_official_state_dict(raw, str(src))
         check_state_dict(self.model.state_dict(), state, str(src))
         self.model.load_state_dict(state)
 
