@@ -9,7 +9,7 @@ import torch.nn.functional as F
 from tdatrack.config import ModelConfig
 from tdatrack.models.network import TCTrackNet
 from tdatrack.tracking.engine import FastStep
-from tdatrack.tracking.winograd import WinogradConv2d, Workspace, conv_tile, winograd_matrices, winograd_tile
+from tdatrack.tracking.winograd import WinogradConv2d, Workspace, conv_tile, grid_tile, winograd_matrices, winograd_tile
 
 
 @pytest.mark.parametrize("m,r", [(2, 3), (4, 3), (6, 3), (2, 5), (4, 5)])
@@ -66,7 +66,7 @@ def _count(net):
     return sum(isinstance(m, WinogradConv2d) for m in net.modules())
 
 
-def test_engine_uses_winograd_in_the_backbone_only_for_fp32_on_cpu():
+def test_engine_uses_winograd_for_fp32_on_cpu():
     net = TCTrackNet(ModelConfig()).eval()
     fast = FastStep(net)
     bb = fast.net.backbone
@@ -75,11 +75,38 @@ def test_engine_uses_winograd_in_the_backbone_only_for_fp32_on_cpu():
     assert isinstance(bb.temporalconv1.fast_conv, WinogradConv2d)
     assert isinstance(bb.temporalconv2.fast_conv, WinogradConv2d)
     assert isinstance(bb.block1[0], nn.Conv2d)
-    assert _count(fast.net.grader) == 0
+    # block2's max-pool runs inside its Winograd conv; the BatchNorms after the temporal convs are folded
+    assert bb.block2[0].pool == (3, 2) and isinstance(bb.block2[2], nn.Identity)
+    assert isinstance(bb.block1[2], nn.MaxPool2d)
+    assert isinstance(bb.b_f2, nn.Identity) and isinstance(bb.b_f1[0], nn.Identity)
+    # the 192-channel towers on the 11 x 11 grid: F(3x3), 16 tiles; the 4-channel box conv stays dense
+    towers = [m for m in fast.net.grader.modules() if isinstance(m, WinogradConv2d)]
+    assert len(towers) == 2 * ModelConfig().head_convs and {m.m for m in towers} == {3}
+    assert isinstance(fast.net.grader.convloc[-1], nn.Conv2d)
     assert _count(FastStep(net, winograd=False).net) == 0
     assert _count(FastStep(net, dtype=torch.bfloat16).net) == 0
     # the model itself is untouched
     assert _count(net) == 0 and net.backbone.temporalconv1.fast_conv is None
+    assert isinstance(net.backbone.b_f2, nn.BatchNorm2d) and net.backbone.temporalconv2.out_shift is None
+
+
+def test_narrow_towers_stay_dense():
+    assert grid_tile(11, 192, 192) == 3 and grid_tile(9, 192, 192) == 2 and grid_tile(17, 192, 192) == 4
+    assert grid_tile(11, 128, 128) is None and grid_tile(9, 64, 64) is None
+
+
+@pytest.mark.parametrize("size", [29, 31, 34])
+def test_absorbed_pool_and_input_scale_equal_the_separate_ops(size):
+    g = torch.Generator().manual_seed(size)
+    w, b = torch.randn(24, 16, 5, 5, generator=g) / 20, torch.randn(24, generator=g)
+    x = torch.randn(2, 16, size, size, generator=g)
+    scale = 1 + torch.randn(2, 16, generator=g) / 4
+    conv = WinogradConv2d(w, b, 0, 4)
+    conv.pool = (3, 2)
+    ref = F.max_pool2d(F.conv2d(x * scale[:, :, None, None], w, b), 3, 2)
+    out = conv(x, scale=scale)
+    assert out.shape == ref.shape
+    assert torch.allclose(out, ref, atol=1e-4)
 
 
 def test_shared_workspace_reuse_keeps_results_and_earlier_outputs():

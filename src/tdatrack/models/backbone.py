@@ -38,9 +38,12 @@ class TemporalAdaptiveConv(nn.Module):
         # official op order (per-frame kernels, grouped conv): bit-identical to the
         # official code, slower; see ``set_exact_numerics``
         self.per_frame_kernel = False
-        # an inference kernel ``fast_conv(x, bias)`` for the dense conv and its per-frame bias
-        # (the fast engine's Winograd conv), or None
+        # an inference kernel ``fast_conv(x, bias, scale)`` for the dense conv with its
+        # per-frame bias and input-channel scale (the fast engine's Winograd conv), or None
         self.fast_conv: nn.Module | None = None
+        # a per-channel constant added after the per-frame bias: where the fast engine
+        # folds the following BatchNorm into this conv (None in training)
+        self.out_shift: torch.Tensor | None = None
         nn.init.kaiming_uniform_(self.weight, a=5 ** 0.5)
         fan_in = in_channels * kernel_size * kernel_size
         nn.init.uniform_(self.bias, -(fan_in ** -0.5), fan_in ** -0.5)
@@ -70,14 +73,16 @@ class TemporalAdaptiveConv(nn.Module):
         desc = x.mean(dim=(-2, -1))
         alpha, beta, new_window = self.calibration(desc, window)
         bias = self.bias * (1.0 + beta.reshape(b * l, 1))
+        if self.out_shift is not None:
+            bias = bias + self.out_shift
+        if self.fast_conv is not None:
+            return self.fast_conv(x.reshape(b * l, c, h, w), bias, (1.0 + alpha).reshape(b * l, c)), new_window
         if self.per_frame_kernel:
             kernel = self.weight.unsqueeze(0) * (1.0 + alpha).reshape(b * l, 1, c, 1, 1)
             out = F.conv2d(x.reshape(1, b * l * c, h, w), kernel.reshape(-1, c, *kernel.shape[-2:]),
                            bias.reshape(-1), groups=b * l)
             return out.reshape(b * l, -1, *out.shape[-2:]), new_window
         xs = (x * (1.0 + alpha)[..., None, None]).reshape(b * l, c, h, w)
-        if self.fast_conv is not None:
-            return self.fast_conv(xs, bias), new_window
         return F.conv2d(xs, self.weight) + bias[:, :, None, None], new_window
 
 

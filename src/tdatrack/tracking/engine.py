@@ -26,7 +26,7 @@ import torch.nn.functional as F
 
 from ..models.backbone import TemporalAdaptiveConv
 from ..models.network import TCTrackNet, TrackState
-from .winograd import WinogradConv2d, Workspace, conv_tile, winograd_tile
+from .winograd import WinogradConv2d, Workspace, conv_tile, grid_tile, winograd_tile
 
 
 def _fold(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> nn.Conv2d:
@@ -57,6 +57,8 @@ def _lowp_temporal_forward(self, x: torch.Tensor, window: torch.Tensor | None = 
     desc = x.mean(dim=(-2, -1), dtype=torch.float32)
     alpha, beta, new_window = self.calibration(desc, window)
     bias = self.bias * (1.0 + beta.reshape(b * l, 1))
+    if self.out_shift is not None:
+        bias = bias + self.out_shift
     xs = (x * (1.0 + alpha).to(x.dtype)[..., None, None]).reshape(b * l, c, h, w)
     out = F.conv2d(xs, self.weight_lowp)
     return out + bias.to(out.dtype)[:, :, None, None], new_window
@@ -90,20 +92,55 @@ def lower_precision(net: TCTrackNet, dtype: torch.dtype) -> TCTrackNet:
     return net
 
 
-def use_winograd(net: nn.Module) -> None:
+def _fold_temporal(bb: nn.Module) -> None:
+    """Fold the BatchNorm after each temporal-adaptive conv into it: the kernel and the
+    bias scale per output channel and a constant remains, added after the per-frame
+    bias (``out_shift``)."""
+    for conv, owner, name in ((bb.temporalconv1, bb.b_f1, "0"), (bb.temporalconv2, bb, "b_f2")):
+        bn = getattr(owner, name)
+        if not isinstance(bn, nn.BatchNorm2d):
+            continue
+        s = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+        conv.weight.data = conv.weight.data * s.reshape(-1, 1, 1, 1)
+        conv.bias.data = conv.bias.data * s
+        conv.out_shift = (bn.bias - bn.running_mean * s).detach().clone()
+        setattr(owner, name, nn.Identity())
+
+
+def use_winograd(net: nn.Module, tile: int | None = None, workspace: Workspace | None = None) -> Workspace:
     """Swap every conv that :mod:`.winograd` accepts for its Winograd form (in place,
-    after folding). Pass the backbone: on the small output grid of the heads (a few
-    tiles) the batched GEMM is too short to pay. The convs run one after the other and
-    share one scratch :class:`.winograd.Workspace`."""
-    workspace = Workspace()
+    after folding); ``tile`` overrides the output tile. A max-pool that directly follows
+    such a conv in a Sequential moves into it (``WinogradConv2d.pool``). The convs run
+    one after the other and share one scratch :class:`.winograd.Workspace` (returned,
+    to share it further)."""
+    workspace = workspace if workspace is not None else Workspace()
     for module in list(net.modules()):
         if isinstance(module, TemporalAdaptiveConv):
-            tile = winograd_tile(module.weight.shape[-1], module.in_channels, module.out_channels)
-            if tile is not None:
-                module.fast_conv = WinogradConv2d(module.weight, None, 0, tile, workspace)
+            t = winograd_tile(module.weight.shape[-1], module.in_channels, module.out_channels)
+            if t is not None:
+                module.fast_conv = WinogradConv2d(module.weight, None, 0, tile or t, workspace)
         for name, child in module.named_children():
-            if isinstance(child, nn.Conv2d) and (tile := conv_tile(child)) is not None:
-                setattr(module, name, WinogradConv2d.from_conv(child, tile, workspace))
+            if isinstance(child, nn.Conv2d) and (t := conv_tile(child)) is not None:
+                setattr(module, name, WinogradConv2d.from_conv(child, tile or t, workspace))
+        if isinstance(module, nn.Sequential):
+            _absorb_pools(module)
+    return workspace
+
+
+def _absorb_pools(seq: nn.Sequential) -> None:
+    items = list(seq)
+    for i, conv in enumerate(items):
+        if not isinstance(conv, WinogradConv2d):
+            continue
+        j = i + 1
+        while j < len(items) and isinstance(items[j], nn.Identity):
+            j += 1
+        pool = items[j] if j < len(items) else None
+        if (isinstance(pool, nn.MaxPool2d) and pool.padding in (0, (0, 0)) and pool.dilation in (1, (1, 1))
+                and not pool.ceil_mode and not pool.return_indices
+                and isinstance(pool.kernel_size, int) and isinstance(pool.stride, int)):
+            conv.pool = (pool.kernel_size, pool.stride)
+            seq[j] = nn.Identity()
 
 
 def fuse_for_inference(model: TCTrackNet, channels_last: bool = True,
@@ -116,8 +153,15 @@ def fuse_for_inference(model: TCTrackNet, channels_last: bool = True,
         winograd = device.type == "cpu" and dtype == torch.float32
     with torch.no_grad():
         _fold_sequentials(fused)
+        _fold_temporal(fused.backbone)
         if winograd:
-            use_winograd(fused.backbone)
+            ws = use_winograd(fused.backbone)
+            # the towers run on the score grid: a smaller tile keeps their batched GEMM long
+            d = fused.grader.convcls[0]
+            tile = grid_tile(fused.hw[0], d.in_channels, d.out_channels)
+            if tile is not None:
+                use_winograd(fused.grader.convloc, tile, ws)
+                use_winograd(fused.grader.convcls, tile, ws)
         if channels_last:
             for m in fused.modules():
                 if isinstance(m, nn.Conv2d) and m.weight.dim() == 4:
