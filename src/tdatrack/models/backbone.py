@@ -42,8 +42,9 @@ class TemporalAdaptiveConv(nn.Module):
         # per-frame bias and input-channel scale (the fast engine's Winograd conv), or None
         self.fast_conv: nn.Module | None = None
         # a per-channel constant added after the per-frame bias: where the fast engine
-        # folds the following BatchNorm into this conv (None in training)
-        self.out_shift: torch.Tensor | None = None
+        # folds the following BatchNorm into this conv (None in training; a buffer, so that
+        # it follows .to(device), and never in a checkpoint)
+        self.register_buffer("out_shift", None, persistent=False)
         nn.init.kaiming_uniform_(self.weight, a=5 ** 0.5)
         fan_in = in_channels * kernel_size * kernel_size
         nn.init.uniform_(self.bias, -(fan_in ** -0.5), fan_in ** -0.5)
