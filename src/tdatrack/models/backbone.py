@@ -68,14 +68,18 @@ class TemporalAdaptiveConv(nn.Module):
         new_window = seq[:, :, -k:].transpose(1, 2)
         return alpha.transpose(1, 2), beta.transpose(1, 2), new_window
 
+    def frame_bias(self, beta: torch.Tensor) -> torch.Tensor:
+        """The per-frame bias ``b * (1 + beta_t)`` (plus ``out_shift`` where a BatchNorm
+        was folded in), (B*L, Cout) from ``beta`` (B, L, 1)."""
+        bias = self.bias * (1.0 + beta.reshape(-1, 1))
+        return bias if self.out_shift is None else bias + self.out_shift
+
     def forward(self, x: torch.Tensor, window: torch.Tensor | None = None):
         """``x`` (B, L, Cin, H, W) → ((B*L, Cout, H', W'), new window (B, 3, Cin))."""
         b, l, c, h, w = x.shape
         desc = x.mean(dim=(-2, -1))
         alpha, beta, new_window = self.calibration(desc, window)
-        bias = self.bias * (1.0 + beta.reshape(b * l, 1))
-        if self.out_shift is not None:
-            bias = bias + self.out_shift
+        bias = self.frame_bias(beta)
         if self.fast_conv is not None:
             return self.fast_conv(x.reshape(b * l, c, h, w), bias, (1.0 + alpha).reshape(b * l, c)), new_window
         if self.per_frame_kernel:

@@ -29,13 +29,19 @@ from ..models.network import TCTrackNet, TrackState
 from .winograd import WinogradConv2d, Workspace, conv_tile, grid_tile, winograd_tile
 
 
+def _bn_affine(bn: nn.BatchNorm2d) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(scale, shift)`` with ``bn(y) == y * scale + shift`` per channel in eval mode."""
+    scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+    return scale, bn.bias - bn.running_mean * scale
+
+
 def _fold(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> nn.Conv2d:
     """A conv equal to ``bn(conv(x))`` in eval mode."""
     fused = copy.deepcopy(conv)
-    scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+    scale, shift = _bn_affine(bn)
     fused.weight = nn.Parameter((conv.weight * scale.reshape(-1, 1, 1, 1)).detach())
     bias = conv.bias if conv.bias is not None else torch.zeros_like(bn.running_mean)
-    fused.bias = nn.Parameter(((bias - bn.running_mean) * scale + bn.bias).detach())
+    fused.bias = nn.Parameter((bias * scale + shift).detach())
     return fused
 
 
@@ -56,9 +62,7 @@ def _lowp_temporal_forward(self, x: torch.Tensor, window: torch.Tensor | None = 
     b, l, c, h, w = x.shape
     desc = x.mean(dim=(-2, -1), dtype=torch.float32)
     alpha, beta, new_window = self.calibration(desc, window)
-    bias = self.bias * (1.0 + beta.reshape(b * l, 1))
-    if self.out_shift is not None:
-        bias = bias + self.out_shift
+    bias = self.frame_bias(beta)
     xs = (x * (1.0 + alpha).to(x.dtype)[..., None, None]).reshape(b * l, c, h, w)
     out = F.conv2d(xs, self.weight_lowp)
     return out + bias.to(out.dtype)[:, :, None, None], new_window
@@ -97,13 +101,10 @@ def _fold_temporal(bb: nn.Module) -> None:
     bias scale per output channel and a constant remains, added after the per-frame
     bias (``out_shift``)."""
     for conv, owner, name in ((bb.temporalconv1, bb.b_f1, "0"), (bb.temporalconv2, bb, "b_f2")):
-        bn = getattr(owner, name)
-        if not isinstance(bn, nn.BatchNorm2d):
-            continue
-        s = bn.weight / torch.sqrt(bn.running_var + bn.eps)
-        conv.weight.data = conv.weight.data * s.reshape(-1, 1, 1, 1)
-        conv.bias.data = conv.bias.data * s
-        conv.out_shift = (bn.bias - bn.running_mean * s).detach().clone()
+        scale, shift = _bn_affine(getattr(owner, name))
+        conv.weight.data = conv.weight.data * scale.reshape(-1, 1, 1, 1)
+        conv.bias.data = conv.bias.data * scale
+        conv.out_shift = shift.detach().clone()
         setattr(owner, name, nn.Identity())
 
 
