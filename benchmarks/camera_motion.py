@@ -1,5 +1,7 @@
-"""What camera-motion compensation (``track.camera_motion``) changes: success with it off
-and on, per benchmark and checkpoint, the scenes it wins and loses, and its cost per frame.
+"""What camera-motion compensation (``track.camera_motion``) changes: success with it off,
+on without the check (``camera_motion_check=None``: the camera's motion always applies) and
+on with it (the default: the unmoved search kept when clearly better), per benchmark and
+checkpoint, the scenes each mode wins and loses against off, and the cost per frame.
 
     python benchmarks/camera_motion.py --roots data/synth-val24/night data/synth-test24/night \
         --checkpoints tda-tiny baseline-tiny [--workers 2]
@@ -18,15 +20,17 @@ import numpy as np
 
 
 def _run(job):
-    checkpoint, on, seq = job
+    checkpoint, mode, seq = job
     import torch
 
     from tdatrack.tracking.tracker import Tracker
 
     torch.set_num_threads(1)  # one sequence per process
-    trk = Tracker.from_checkpoint(checkpoint, device="cpu", camera_motion=on)
+    on = mode != "off"
+    extra = {"camera_motion_check": None} if mode == "unchecked" else {}
+    trk = Tracker.from_checkpoint(checkpoint, device="cpu", camera_motion=on, **extra)
     boxes = np.zeros((len(seq), 4))
-    cam = []
+    steps = []  # ms a frame, camera estimate included
     for i in range(len(seq)):
         image = seq.load_frame(i)
         if i == 0:
@@ -34,8 +38,9 @@ def _run(job):
             boxes[0] = seq.init_box
         else:
             boxes[i] = trk.track(image)[0]
-            cam.append(trk.timings.get("camera", 0.0))  # only timed when on
-    return boxes, float(np.median(cam)) if cam else 0.0
+            t = trk.timings
+            steps.append(t.get("camera", 0.0) + t["crop"] + t["network"] + t["post"])
+    return boxes, float(np.median(steps)) if steps else 0.0
 
 
 def main(argv=None) -> int:
@@ -55,23 +60,27 @@ def main(argv=None) -> int:
     except TdaError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(f"{'benchmark':34} {'checkpoint':14} {'off':>6} {'on':>6} {'change':>7}  better/worse  camera ms/frame")
+    modes = ("off", "unchecked", "checked")
+    print(f"{'benchmark':34} {'checkpoint':14} " + " ".join(f"{m:>9}" for m in modes)
+          + "  better/worse (unchecked, checked)  ms/frame (off, unchecked, checked)")
     with ProcessPoolExecutor(args.workers) as pool:
         for root, seqs in benches.items():
             names, gts = [s.name for s in seqs], [s.gt for s in seqs]
             for ck in args.checkpoints:
-                per, ms = {}, 0.0
-                for on in (False, True):
-                    out = list(pool.map(_run, [(ck, on, s) for s in seqs]))
+                per, ms = {}, {}
+                for mode in modes:
+                    out = list(pool.map(_run, [(ck, mode, s) for s in seqs]))
                     r = evaluate_tracker(ck, gts, [o[0] for o in out], args.protocol, names)
-                    per[on] = (r.success(), r.success_curves.mean(1))
-                    if on:
-                        ms = 1e3 * float(np.median([o[1] for o in out]))
-                d = per[True][1] - per[False][1]
+                    per[mode] = (r.success(), r.success_curves.mean(1))
+                    ms[mode] = 1e3 * float(np.median([o[1] for o in out]))
+                counts = []
+                for mode in modes[1:]:
+                    d = per[mode][1] - per["off"][1]
+                    counts.append(f"{int((d > 0.02).sum())}/{int((d < -0.02).sum())}")
                 label = str(Path(root))[-34:]
-                print(f"{label:34} {Path(ck).stem:14} {per[False][0]:6.3f} {per[True][0]:6.3f} "
-                      f"{per[True][0] - per[False][0]:+7.3f}  {int((d > 0.02).sum()):>6}/{int((d < -0.02).sum()):<5}  "
-                      f"{ms:8.2f}", flush=True)
+                print(f"{label:34} {Path(ck).stem:14} " + " ".join(f"{per[m][0]:9.3f}" for m in modes)
+                      + f"  {counts[0]:>8} {counts[1]:>8}" + " " * 18 + " ".join(f"{ms[m]:6.1f}" for m in modes),
+                      flush=True)
     return 0
 
 

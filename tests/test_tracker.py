@@ -91,8 +91,9 @@ def test_penalty_and_window_pick_the_expected_cell():
     cls[1, 1, 3] = 10.0  # confident foreground at (1, 3)
     cen = np.zeros(s * s)
     loc = np.full((4, s, s), np.tanh(20 / trk.geometry.scale))
-    box, score = trk._postprocess(cls, cen, loc, scale_z, (400, 400, 3))
-    assert trk.last["best"] == 1 * s + 3
+    hyp = trk._postprocess(cls, cen, loc, scale_z, trk.center, trk.size, (400, 400, 3))
+    box = hyp.box
+    assert hyp.best == 1 * s + 3
     gx, gy = trk.geometry.grid()
     c = trk.geometry.instance_size // 2
     assert box[0] + box[2] / 2 == pytest.approx(100 + gx[1, 3] - c)
@@ -102,8 +103,7 @@ def test_penalty_and_window_pick_the_expected_cell():
     # full window influence: the centre cell wins whatever the scores
     trk2 = _tracker(window_influence=1.0)
     trk2.center, trk2.size = np.array([100.0, 100.0]), np.array([40.0, 40.0])
-    trk2._postprocess(cls, cen, loc, scale_z, (400, 400, 3))
-    assert trk2.last["best"] == (s // 2) * s + s // 2
+    assert trk2._postprocess(cls, cen, loc, scale_z, trk2.center, trk2.size, (400, 400, 3)).best == (s // 2) * s + s // 2
 
 
 def test_scale_penalty_prefers_the_unchanged_size():
@@ -115,8 +115,7 @@ def test_scale_penalty_prefers_the_unchanged_size():
     loc = np.full((4, s, s), np.tanh(20 / trk.geometry.scale))  # size 40 everywhere
     loc[:, 0, 0] = np.tanh(60 / trk.geometry.scale)  # size 120 at cell 0
     cls[1, 0, 0] = 0.3  # slightly more confident, but a 3x scale change
-    trk._postprocess(cls, cen, loc, 1.0, (400, 400, 3))
-    assert trk.last["best"] != 0
+    assert trk._postprocess(cls, cen, loc, 1.0, trk.center, trk.size, (400, 400, 3)).best != 0
 
 
 @pytest.mark.parametrize("ratio_lr, expected", [
@@ -134,7 +133,7 @@ def test_ratio_lr_moves_the_aspect_ratio_at_its_own_rate(ratio_lr, expected):
     loc = np.empty((4, s, s))
     loc[0], loc[1] = np.tanh(40 / k), np.tanh(40 / k)  # predicts an 80 x 20 box everywhere
     loc[2], loc[3] = np.tanh(10 / k), np.tanh(10 / k)
-    box, _ = trk._postprocess(cls, cen, loc, 1.0, (400, 400, 3))
+    box = trk._postprocess(cls, cen, loc, 1.0, trk.center, trk.size, (400, 400, 3)).box
     assert box[2:] == pytest.approx(expected, rel=1e-4)
 
 
@@ -150,7 +149,8 @@ def test_legacy_score_mixes_the_raw_logit_and_keeps_10px():
     cls = np.zeros((2, s, s))
     cen = np.full(s * s, 3.0)  # a raw logit of 3 counts as 3, not sigmoid(3)
     loc = np.full((4, s, s), np.tanh(1 / trk.geometry.scale))  # predicts a 2 px box
-    box, score = trk._postprocess(cls, cen, loc, 1.0, (400, 400, 3))
+    hyp = trk._postprocess(cls, cen, loc, 1.0, trk.center, trk.size, (400, 400, 3))
+    box, score = hyp.box, hyp.score
     assert score == pytest.approx((0.5 + 3.0) / 2)
     assert box[2] == 10.0 and box[3] == 10.0
 

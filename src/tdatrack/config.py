@@ -64,6 +64,10 @@ class TrackConfig:
     # frame-to-frame similarity (LK + RANSAC, tracking/camera_motion.py). A drone's pans
     # and gusts otherwise throw the target out of the search region.
     camera_motion: bool = False
+    # With camera_motion: each frame also searches at the unmoved box and keeps that search when
+    # its best penalised score beats the moved one's by this margin (a camera that follows its
+    # target moves the background, not the target). None: the camera's motion always applies.
+    camera_motion_check: float | None = 0.05
 
     def __post_init__(self):
         if self.score_mode not in ("sigmoid", "legacy"):
@@ -75,6 +79,8 @@ class TrackConfig:
             if self.camera_motion not in (0, 1):
                 raise TdaError(f"track.camera_motion must be true or false, got {self.camera_motion!r}")
             self.camera_motion = bool(self.camera_motion)
+        if self.camera_motion_check is not None and not self.camera_motion_check >= 0.0:
+            raise TdaError(f"track.camera_motion_check must be >= 0 or null, got {self.camera_motion_check!r}")
 
 
 @dataclass

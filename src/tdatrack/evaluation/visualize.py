@@ -68,7 +68,7 @@ def visualize(checkpoints: list[str], frames: list[Path], init, out: str | Path,
         rows = []
         for trk, name in zip(trackers, names):
             geo = trk.geometry
-            s_z = trk._search_size(image.shape)
+            s_z = trk._search_size(trk.size, image.shape)
             crop = get_subwindow(image, trk.center, geo.instance_size, round(s_z * geo.instance_size / geo.exemplar_size),
                                  trk.pad)
             x = trk._to_tensor(crop)

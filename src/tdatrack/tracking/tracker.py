@@ -140,10 +140,10 @@ class Tracker:
         prepare = getattr(self.engine, "prepare", None)
         return prepare(crop) if prepare is not None else self._to_tensor(crop)
 
-    def _search_size(self, image_shape) -> float:
+    def _search_size(self, size, image_shape) -> float:
         c = self.config
-        s_z = context_size(self.size[0], self.size[1], c.context_amount)
-        if self.size[0] * self.size[1] > c.strict * image_shape[0] * image_shape[1]:
+        s_z = context_size(size[0], size[1], c.context_amount)
+        if size[0] * size[1] > c.strict * image_shape[0] * image_shape[1]:
             s_z = self.s_z0
         return s_z
 
@@ -177,36 +177,58 @@ class Tracker:
             raise TdaError("Tracker.track called before Tracker.init")
         t0 = time.perf_counter()
         image = _validate_image(image)
-        geo = self.geometry
         motion = None
         if self.camera is not None:
             motion = self.camera.update(image, (*self.center, *self.size))
-            if motion is not None:
-                self.center, self.size = move_box(motion, self.center, self.size)
         tc = time.perf_counter()
-        s_z = self._search_size(image.shape)
+        self.timings = {"crop": 0.0, "network": 0.0, "post": 0.0}
+        if motion is None:
+            hyp = self._search(image, self.center, self.size)
+        else:
+            center, size = move_box(motion, self.center, self.size)
+            hyp = self._search(image, center, size)
+            margin = self.config.camera_motion_check
+            if margin is not None:
+                # a camera that follows its target moves the background, not the target: search at
+                # the unmoved box as well and keep it when the network finds the target there clearly
+                # better (real footage: boats, wakeboarders; benchmarks/ablation.md)
+                still = self._search(image, self.center, self.size)
+                if still.pscore > hyp.pscore + margin:
+                    hyp = still
+                    motion = None
+        self.center, self.size, self.state = hyp.center, hyp.size, hyp.state
+        self.last = {**hyp.maps, "motion": motion}
+        if self.camera is not None:
+            self.timings["camera"] = tc - t0
+        return hyp.box, hyp.score
+
+    def _search(self, image: np.ndarray, center: np.ndarray, size: np.ndarray) -> "_Hypothesis":
+        """One network step with the search region at (center, size); changes nothing but the timings."""
+        geo = self.geometry
+        t0 = time.perf_counter()
+        s_z = self._search_size(size, image.shape)
         scale_z = geo.exemplar_size / s_z
         s_x = s_z * geo.instance_size / geo.exemplar_size
-        crop = get_subwindow(image, self.center, geo.instance_size, round(s_x), self.pad)
+        crop = get_subwindow(image, center, geo.instance_size, round(s_x), self.pad)
         xt = self._input(crop)
         t1 = time.perf_counter()
         if self.engine is not None:
-            out, self.state = self.engine.step(self.state, xt)
+            out, state = self.engine.step(self.state, xt)
         else:
-            out, self.state = self.model.step(self.state, xt)
+            out, state = self.model.step(self.state, xt)
         cls = _numpy(out["cls"][0])
         cen = _numpy(out["cen"][0]).reshape(-1)
         loc = _numpy(out["loc"][0])
         t2 = time.perf_counter()
-        self.last = {"cls": cls, "cen": cen.reshape(1, *cls.shape[1:]), "loc": loc, "crop": crop, "motion": motion}
-        box, score = self._postprocess(cls, cen, loc, scale_z, image.shape)
+        hyp = self._postprocess(cls, cen, loc, scale_z, center, size, image.shape)
+        hyp.state = state
+        hyp.maps = {"cls": cls, "cen": cen.reshape(1, *cls.shape[1:]), "loc": loc, "crop": crop, "best": hyp.best}
         # seconds spent in each stage of this call (benchmarks read them)
-        self.timings = {"crop": t1 - tc, "network": t2 - t1, "post": time.perf_counter() - t2}
-        if self.camera is not None:
-            self.timings["camera"] = tc - t0
-        return box, score
+        for k, v in (("crop", t1 - t0), ("network", t2 - t1), ("post", time.perf_counter() - t2)):
+            self.timings[k] += v
+        return hyp
 
-    def _postprocess(self, cls, cen, loc, scale_z, image_shape):
+    def _postprocess(self, cls, cen, loc, scale_z, center, size, image_shape) -> "_Hypothesis":
         c = self.config
         pred = decode_loc(loc, self.geometry).T  # (4, S*S): dx, dy, w, h in crop pixels
         logits = cls.reshape(2, -1)
@@ -225,8 +247,8 @@ class Tracker:
             pad = (w + h) * 0.5
             return np.sqrt((w + pad) * (h + pad))
 
-        s_c = change(sz(pred[2], pred[3]) / sz(self.size[0] * scale_z, self.size[1] * scale_z))
-        r_c = change((self.size[0] / (self.size[1] + 1e-5)) / (pred[2] / (pred[3] + 1e-5)))
+        s_c = change(sz(pred[2], pred[3]) / sz(size[0] * scale_z, size[1] * scale_z))
+        r_c = change((size[0] / (size[1] + 1e-5)) / (pred[2] / (pred[3] + 1e-5)))
         penalty = np.exp(-(r_c * s_c - 1) * c.penalty_k)
         pscore = penalty * score * (1 - c.window_influence) + self.window * c.window_influence
         best = int(np.argmax(pscore))
@@ -234,14 +256,14 @@ class Tracker:
         lr = penalty[best] * score[best] * c.lr
         if c.score_mode != "legacy":
             lr = float(np.clip(lr, 0.0, 1.0))
-        cx = bbox[0] + self.center[0]
-        cy = bbox[1] + self.center[1]
-        width = self.size[0] * (1 - lr) + bbox[2] * lr
-        height = self.size[1] * (1 - lr) + bbox[3] * lr
+        cx = bbox[0] + center[0]
+        cy = bbox[1] + center[1]
+        width = size[0] * (1 - lr) + bbox[2] * lr
+        height = size[1] * (1 - lr) + bbox[3] * lr
         if c.ratio_lr is not None:
             # scale as the official blend gives it; aspect ratio moved geometrically at its own rate
             area = width * height
-            old_ratio = self.size[0] / self.size[1]
+            old_ratio = size[0] / size[1]
             ratio = old_ratio * (bbox[2] / bbox[3] / old_ratio) ** (lr * c.ratio_lr)  # sizes >= 1 px (decode_loc)
             width, height = math.sqrt(area * ratio), math.sqrt(area / ratio)
         ih, iw = image_shape[:2]
@@ -249,10 +271,23 @@ class Tracker:
         cy = max(0.0, min(cy, ih))
         width = max(c.min_size, min(width, iw))
         height = max(c.min_size, min(height, ih))
-        self.center = np.array([cx, cy])
-        self.size = np.array([width, height])
-        self.last["best"] = best
-        return (float(cx - width / 2), float(cy - height / 2), float(width), float(height)), float(score[best])
+        box = (float(cx - width / 2), float(cy - height / 2), float(width), float(height))
+        return _Hypothesis(box, float(score[best]), float(pscore[best]), best, np.array([cx, cy]),
+                           np.array([width, height]))
+
+
+@dataclasses.dataclass
+class _Hypothesis:
+    """What one search gives: the box, its score, the best penalised score and the next state."""
+
+    box: tuple[float, float, float, float]
+    score: float
+    pscore: float
+    best: int
+    center: np.ndarray
+    size: np.ndarray
+    state: object = None
+    maps: dict = dataclasses.field(default_factory=dict)
 
 
 def _numpy(a) -> np.ndarray:
