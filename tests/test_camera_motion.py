@@ -174,3 +174,9 @@ def test_camera_motion_switch_values():
         TrackConfig(camera_motion=0.5)
     with pytest.raises(TdaError, match="camera_motion_check must be"):
         TrackConfig(camera_motion_check=-0.1)
+    with pytest.raises(TdaError, match="camera_motion_check must be a number or null, got 'abc'"):
+        TrackConfig(camera_motion_check="abc")
+    with pytest.raises(TdaError, match="penalty_k must be a number, got None"):
+        TrackConfig(penalty_k=None)
+    assert TrackConfig(camera_motion_check=None).camera_motion_check is None
+    assert TrackConfig(penalty_k=1).penalty_k == 1.0

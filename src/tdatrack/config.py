@@ -70,6 +70,13 @@ class TrackConfig:
     camera_motion_check: float | None = 0.05
 
     def __post_init__(self):
+        for f in dataclasses.fields(self):  # `--set key=value` reaches here without the YAML coercion
+            value = getattr(self, f.name)
+            if f.type in ("float", "float | None") and not (value is None and f.type != "float"):
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise TdaError(f"track.{f.name} must be a number{' or null' if f.type != 'float' else ''}, "
+                                   f"got {value!r}")
+                setattr(self, f.name, float(value))
         if self.score_mode not in ("sigmoid", "legacy"):
             raise TdaError(f"track.score_mode must be 'sigmoid' or 'legacy', got {self.score_mode!r}")
         if self.ratio_lr is not None and not 0.0 <= self.ratio_lr <= 1.0:
