@@ -206,6 +206,12 @@ def test_tune_a_switch(tmp_path, capsys):
     assert len(rows) == 2  # the reference and camera_motion on
     on = next(json.loads(r["params"]) for r in rows if "camera_motion" in json.loads(r["params"]))
     assert on["camera_motion"] == 1.0
+    # the camera's check stays at the checkpoint's value (0.05) in every trial, not at None
+    assert on["camera_motion_check"] == 0.05
+    from tdatrack.evaluation.tune import applied
+
+    assert applied(on)["camera_motion_check"] == 0.05
     saved = load_checkpoint(tmp_path / "best.pt")[1].track
+    assert saved.camera_motion_check == 0.05
     ranked = sorted(rows, key=lambda r: (-float(r["success"]), r["id"]))  # tune's ranking
     assert saved.camera_motion is ("camera_motion" in json.loads(ranked[0]["params"]))
