@@ -11,7 +11,9 @@ The estimate: corners of the previous frame outside the target's neighbourhood, 
 into the current one by pyramidal Lucas-Kanade, a similarity fitted by RANSAC. Both frames
 are shrunk to ``work_size`` pixels on their longer side first (noise at night, speed).
 Too few corners, too few inliers or an implausible transform give no estimate (``None``):
-the tracker then does what it does without compensation.
+the tracker then does what it does without compensation. A camera that follows its target
+moves the background and not the target; ``track.camera_motion_check`` makes the tracker
+search at the unmoved box as well and keep whichever search finds the target clearly better.
 """
 
 from __future__ import annotations
