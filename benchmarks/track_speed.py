@@ -50,7 +50,8 @@ def stages(tracker, frames, box, reps: int = 15):
     img = frames[2]
     st = tracker.state
     out: dict[str, list[float]] = {k: [] for k in ("crop", "backbone", "correlation", "transformer", "heads", "post")}
-    s_x = round(tracker._search_size(tracker.size, img.shape) * geo.instance_size / geo.exemplar_size)
+    s_z = tracker._search_size(tracker.size, img.shape)
+    s_x = round(s_z * geo.instance_size / geo.exemplar_size)
     with torch.inference_mode():
         for _ in range(reps):
             t0 = time.perf_counter()
@@ -67,8 +68,7 @@ def stages(tracker, frames, box, reps: int = 15):
             o = net.grader.heads(dec, net.hw)
             t5 = time.perf_counter()
             tracker._postprocess(o["cls"][0].numpy(), o["cen"][0].numpy().reshape(-1), o["loc"][0].numpy(),
-                                 geo.exemplar_size / tracker._search_size(tracker.size, img.shape),
-                                 tracker.center, tracker.size, img.shape)
+                                 geo.exemplar_size / s_z, tracker.center, tracker.size, img.shape)
             t6 = time.perf_counter()
             for k, a, b in (("crop", t0, t1), ("backbone", t1, t2), ("correlation", t2, t3),
                             ("transformer", t3, t4), ("heads", t4, t5), ("post", t5, t6)):

@@ -39,9 +39,7 @@ SWITCHES = tuple(f.name for f in dataclasses.fields(TrackConfig) if _HINTS[f.nam
 TUNABLE = tuple(f.name for f in dataclasses.fields(TrackConfig)
                 if _HINTS[f.name] in (float, float | None) or f.name in SWITCHES)
 # those whose default None selects the official behaviour: a trial leaves them out unless it searches them
-# (camera_motion_check may be None too, but its default is a value: a trial keeps the checkpoint's)
-_DEFAULTS = {f.name: f.default for f in dataclasses.fields(TrackConfig)}
-OPTIONAL = tuple(k for k in TUNABLE if _HINTS[k] == float | None and _DEFAULTS[k] is None)
+OPTIONAL = tuple(k for k in TUNABLE if _HINTS[k] == float | None)
 
 
 # what a key is when a trial leaves it out: an optional value the official behaviour (None), a

@@ -197,7 +197,8 @@ class Tracker:
                     hyp = still
                     motion = None
         self.center, self.size, self.state = hyp.center, hyp.size, hyp.state
-        self.last = {**hyp.maps, "motion": motion}
+        self.last = hyp.maps
+        self.last["motion"] = motion
         if self.camera is not None:
             self.timings["camera"] = tc - t0
         return hyp.box, hyp.score
