@@ -148,3 +148,26 @@ def test_grad_cam_is_nonnegative_and_normalised():
         maxima.append(float(cam.max()))
     # ReLU can leave an all-zero map; a normalised one peaks at 1
     assert all(m == 0.0 or m == pytest.approx(1.0) for m in maxima) and max(maxima) == pytest.approx(1.0)
+
+
+def test_visualized_response_is_the_trackers_own():
+    """visualize explains the step the tracker took: its crop (here moved by the camera's
+    motion), its state before the step, and the same response map."""
+    from tdatrack.evaluation.visualize import explain_step
+    from tdatrack.tracking.crop import get_subwindow
+    from tdatrack.tracking.tracker import Tracker
+
+    net = random_net(seed=3)
+    trk = Tracker(model=net, config=TrackConfig(camera_motion=True, camera_motion_check=None), fast=False)
+    frame = cv2.GaussianBlur(np.random.default_rng(0).integers(0, 255, (240, 320, 3), dtype=np.uint8), (5, 5), 0)
+    trk.init(frame, (140, 100, 24, 20))
+    for dx in (8, 16):
+        before, center, size = trk.state, trk.center.copy(), trk.size.copy()
+        image = np.roll(frame, dx, axis=1)
+        trk.track(image)
+        assert trk.last["motion"] is not None  # the camera's pan was estimated, so the crop moved
+        s_x = round(trk._search_size(size, image.shape) * net.geometry.instance_size / net.geometry.exemplar_size)
+        unmoved = get_subwindow(image, center, net.geometry.instance_size, s_x, trk.pad)
+        assert not np.array_equal(unmoved, trk.last["crop"])
+        out, _ = explain_step(net, before, trk._to_tensor(trk.last["crop"]))
+        assert np.allclose(out["cls"][0].cpu().numpy(), trk.last["cls"], atol=1e-4)

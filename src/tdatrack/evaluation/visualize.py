@@ -48,7 +48,6 @@ def visualize(checkpoints: list[str], frames: list[Path], init, out: str | Path,
               names: list[str] | None = None) -> list[Path]:
     """Writes ``OUT/<frame>.png`` panels (per model: crop, response, Grad-CAM) and ``OUT/panels.mp4``."""
     from ..data.video import read_image
-    from ..tracking.crop import get_subwindow
     from ..tracking.draw import VideoSink, draw_text
     from ..tracking.tracker import Tracker
 
@@ -68,16 +67,14 @@ def visualize(checkpoints: list[str], frames: list[Path], init, out: str | Path,
         rows = []
         for trk, name in zip(trackers, names):
             geo = trk.geometry
-            s_z = trk._search_size(trk.size, image.shape)
-            crop = get_subwindow(image, trk.center, geo.instance_size, round(s_z * geo.instance_size / geo.exemplar_size),
-                                 trk.pad)
-            x = trk._to_tensor(crop)
-            out_raw, cam = explain_step(trk.model, trk.state, x)
+            before = trk.state
+            trk.track(image)  # the tracker's own step chooses the crop (camera motion included)
+            crop = trk.last["crop"]
+            out_raw, cam = explain_step(trk.model, before, trk._to_tensor(crop))
             logits = out_raw["cls"][0].cpu().numpy().reshape(2, -1)
             e = np.exp(logits - logits.max(0, keepdims=True))
             resp = (e[1] / e.sum(0)).reshape(geo.score_size, geo.score_size)
             resp = (resp - resp.min()) / max(resp.max() - resp.min(), 1e-9)  # contrast for display
-            trk.track(image)  # advance the tracker itself (same crop, same state)
             # models may use different crop sizes: show every tile at one size
             tiles = [cv2.resize(t, (256, 256)) for t in (crop.copy(), _overlay(crop, resp), _overlay(crop, cam))]
             for tile, label in zip(tiles, (name, "response", "Grad-CAM")):
