@@ -171,3 +171,37 @@ def test_visualized_response_is_the_trackers_own():
         assert not np.array_equal(unmoved, trk.last["crop"])
         out, _ = explain_step(net, before, trk._to_tensor(trk.last["crop"]))
         assert np.allclose(out["cls"][0].cpu().numpy(), trk.last["cls"], atol=1e-4)
+
+
+def test_class_activation_map_of_the_shipped_model_sits_on_the_target(tmp_path):
+    """HiResCAM of tda-tiny on synthetic night scenes: most of the map within 4 feature cells of
+    the target (a map spread evenly puts a tenth there); Grad-CAM stays available."""
+    from tdatrack.data.benchmarks import open_benchmark
+    from tdatrack.data.synth import synthesize
+    from tdatrack.evaluation.visualize import explain_step
+    from tdatrack.tracking.tracker import Tracker
+
+    synthesize(tmp_path, sequences=2, frames=5, domain="night", size=(320, 180), seed=5)
+    masses = []
+    for seq in open_benchmark(tmp_path):
+        trk = Tracker.from_checkpoint("tda-tiny", fast=False)
+        trk.init(seq.load_frame(0), seq.init_box)
+        g = trk.geometry
+        for k in range(1, len(seq)):
+            before, center = trk.state, trk.center.copy()
+            s_x = trk._search_size(trk.size, (180, 320)) * g.instance_size / g.exemplar_size
+            trk.track(seq.load_frame(k))
+            x = trk._to_tensor(trk.last["crop"])
+            _, cam = explain_step(trk.model, before, x)
+            n = cam.shape[0]
+            gt = seq.gt[k]
+            tx, ty = (gt[:2] + gt[2:] / 2 - center) / s_x * n + n / 2  # target centre in feature cells
+            ys, xs = np.mgrid[:n, :n] + 0.5
+            near = np.hypot(xs - tx, ys - ty) < 4
+            assert cam.max() == pytest.approx(1.0) and near.mean() < 0.15
+            masses.append(cam[near].sum() / cam.sum())
+            _, grad_cam = explain_step(trk.model, before, x, method="gradcam")
+            assert grad_cam.shape == cam.shape and grad_cam.min() >= 0
+    assert min(masses) > 0.4 and np.mean(masses) > 0.6, masses
+    with pytest.raises(ValueError, match="CAM method"):
+        explain_step(trk.model, before, x, method="cam++")

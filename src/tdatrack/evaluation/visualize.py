@@ -1,4 +1,4 @@
-"""Response maps and Grad-CAM of one or two models over the search crops (the
+"""Response maps and class-activation maps (HiResCAM, or Grad-CAM) of one or two models over the search crops (the
 paper's Fig. 4 compares TDA-Track and its baseline this way)."""
 
 from __future__ import annotations
@@ -13,9 +13,19 @@ from torch.nn.attention import SDPBackend, sdpa_kernel
 from ..models.network import TCTrackNet, TrackState
 
 
-def explain_step(net: TCTrackNet, state: TrackState, x: torch.Tensor) -> tuple[dict, np.ndarray]:
-    """One tracking step with gradients: raw outputs and the Grad-CAM map of the
-    foreground logit at the best cell, over the backbone features, normalised to [0, 1]."""
+def explain_step(net: TCTrackNet, state: TrackState, x: torch.Tensor, method: str = "hirescam"
+                 ) -> tuple[dict, np.ndarray]:
+    """One tracking step with gradients: raw outputs and the class-activation map of the
+    foreground logit at the best cell, over the backbone features, normalised to [0, 1].
+
+    ``method``: "hirescam" (default), the gradient times the feature at each position, summed
+    over channels; "gradcam", the feature weighted by its channel's mean gradient. The
+    backbone's last layer is a BatchNorm without ReLU and the logit reaches the features
+    through a correlation with the template, so Grad-CAM's averaged weights can come out
+    negative at every position (a blank map: every frame of synth-test24's seq007 for both
+    shipped models); HiResCAM keeps where the logit depends on the features."""
+    if method not in ("hirescam", "gradcam"):
+        raise ValueError(f"unknown CAM method {method!r} (hirescam, gradcam)")
     # the tracker's state was made under inference_mode: plain copies can enter autograd
     state = TrackState(*(t.clone() for t in state.tensors()))
     x = x.clone()
@@ -30,8 +40,8 @@ def explain_step(net: TCTrackNet, state: TrackState, x: torch.Tensor) -> tuple[d
         fg = torch.softmax(out["cls"], dim=1)[0, 1]
         best = int(fg.flatten().argmax())
         out["cls"][0, 1].flatten()[best].backward()
-        weights = feat.grad.mean(dim=(2, 3), keepdim=True)
-        cam = torch.relu((weights * feat).sum(1))[0].detach().cpu().numpy()
+        grad = feat.grad if method == "hirescam" else feat.grad.mean(dim=(2, 3), keepdim=True)
+        cam = torch.relu((grad * feat).sum(1))[0].detach().cpu().numpy()
     if cam.max() > 0:
         cam = cam / cam.max()
     return {k: v.detach() for k, v in out.items()}, cam
@@ -45,8 +55,9 @@ def _overlay(crop: np.ndarray, heat: np.ndarray, alpha: float = 0.5) -> np.ndarr
 
 
 def visualize(checkpoints: list[str], frames: list[Path], init, out: str | Path, device: str = "cpu",
-              names: list[str] | None = None) -> list[Path]:
-    """Writes ``OUT/<frame>.png`` panels (per model: crop, response, Grad-CAM) and ``OUT/panels.mp4``."""
+              names: list[str] | None = None, cam_method: str = "hirescam") -> list[Path]:
+    """Writes ``OUT/<frame>.png`` panels (per model: crop, response, class-activation map) and
+    ``OUT/panels.mp4``. ``cam_method``: see :func:`explain_step`."""
     from ..data.video import read_image
     from ..tracking.draw import VideoSink, draw_text
     from ..tracking.tracker import Tracker
@@ -70,14 +81,14 @@ def visualize(checkpoints: list[str], frames: list[Path], init, out: str | Path,
             before = trk.state
             trk.track(image)  # the tracker's own step chooses the crop (camera motion included)
             crop = trk.last["crop"]
-            out_raw, cam = explain_step(trk.model, before, trk._to_tensor(crop))
+            out_raw, cam = explain_step(trk.model, before, trk._to_tensor(crop), cam_method)
             logits = out_raw["cls"][0].cpu().numpy().reshape(2, -1)
             e = np.exp(logits - logits.max(0, keepdims=True))
             resp = (e[1] / e.sum(0)).reshape(geo.score_size, geo.score_size)
             resp = (resp - resp.min()) / max(resp.max() - resp.min(), 1e-9)  # contrast for display
             # models may use different crop sizes: show every tile at one size
             tiles = [cv2.resize(t, (256, 256)) for t in (crop.copy(), _overlay(crop, resp), _overlay(crop, cam))]
-            for tile, label in zip(tiles, (name, "response", "Grad-CAM")):
+            for tile, label in zip(tiles, (name, "response", {"hirescam": "HiResCAM", "gradcam": "Grad-CAM"}[cam_method])):
                 draw_text(tile, label)
             rows.append(np.concatenate(tiles, axis=1))
         panel = np.concatenate(rows, axis=0)
