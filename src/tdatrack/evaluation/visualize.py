@@ -1,5 +1,5 @@
-"""Response maps and class-activation maps (HiResCAM, or Grad-CAM) of one or two models over the search crops (the
-paper's Fig. 4 compares TDA-Track and its baseline this way)."""
+"""Response maps and class-activation maps (HiResCAM, or Grad-CAM) of one or two models
+over the search crops (the paper's Fig. 4 compares TDA-Track and its baseline this way)."""
 
 from __future__ import annotations
 
@@ -88,7 +88,8 @@ def visualize(checkpoints: list[str], frames: list[Path], init, out: str | Path,
             resp = (resp - resp.min()) / max(resp.max() - resp.min(), 1e-9)  # contrast for display
             # models may use different crop sizes: show every tile at one size
             tiles = [cv2.resize(t, (256, 256)) for t in (crop.copy(), _overlay(crop, resp), _overlay(crop, cam))]
-            for tile, label in zip(tiles, (name, "response", {"hirescam": "HiResCAM", "gradcam": "Grad-CAM"}[cam_method])):
+            cam_label = {"hirescam": "HiResCAM", "gradcam": "Grad-CAM"}[cam_method]
+            for tile, label in zip(tiles, (name, "response", cam_label)):
                 draw_text(tile, label)
             rows.append(np.concatenate(tiles, axis=1))
         panel = np.concatenate(rows, axis=0)
