@@ -13,6 +13,7 @@ def register(sub) -> None:
     p.add_argument("--init", required=True, help="first-frame box x,y,w,h")
     p.add_argument("--out", required=True, help="output folder for the panels")
     p.add_argument("--max-frames", type=int, default=30)
+    # evaluation.visualize.CAM_METHODS, spelt out: importing it here would load torch at start-up
     p.add_argument("--cam", choices=("hirescam", "gradcam"), default="hirescam",
                    help="class-activation map: gradient x feature per position (default) or Grad-CAM")
     add_device(p)

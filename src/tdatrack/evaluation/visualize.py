@@ -12,6 +12,14 @@ from torch.nn.attention import SDPBackend, sdpa_kernel
 
 from ..models.network import TCTrackNet, TrackState
 
+# the class-activation maps explain_step draws, with their panel labels
+CAM_METHODS = {"hirescam": "HiResCAM", "gradcam": "Grad-CAM"}
+
+
+def _check_method(method: str) -> None:
+    if method not in CAM_METHODS:
+        raise ValueError(f"unknown CAM method {method!r} ({', '.join(CAM_METHODS)})")
+
 
 def explain_step(net: TCTrackNet, state: TrackState, x: torch.Tensor, method: str = "hirescam"
                  ) -> tuple[dict, np.ndarray]:
@@ -24,8 +32,7 @@ def explain_step(net: TCTrackNet, state: TrackState, x: torch.Tensor, method: st
     through a correlation with the template, so Grad-CAM's averaged weights can come out
     negative at every position (a blank map: every frame of synth-test24's seq007 for both
     shipped models); HiResCAM keeps where the logit depends on the features."""
-    if method not in ("hirescam", "gradcam"):
-        raise ValueError(f"unknown CAM method {method!r} (hirescam, gradcam)")
+    _check_method(method)
     # the tracker's state was made under inference_mode: plain copies can enter autograd
     state = TrackState(*(t.clone() for t in state.tensors()))
     x = x.clone()
@@ -62,6 +69,7 @@ def visualize(checkpoints: list[str], frames: list[Path], init, out: str | Path,
     from ..tracking.draw import VideoSink, draw_text
     from ..tracking.tracker import Tracker
 
+    _check_method(cam_method)  # before any model loads
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     trackers = [Tracker.from_checkpoint(c, device=device, fast=False) for c in checkpoints]
@@ -77,19 +85,17 @@ def visualize(checkpoints: list[str], frames: list[Path], init, out: str | Path,
         image = read_image(path)
         rows = []
         for trk, name in zip(trackers, names):
-            geo = trk.geometry
             before = trk.state
             trk.track(image)  # the tracker's own step chooses the crop (camera motion included)
             crop = trk.last["crop"]
-            out_raw, cam = explain_step(trk.model, before, trk._to_tensor(crop), cam_method)
-            logits = out_raw["cls"][0].cpu().numpy().reshape(2, -1)
+            _, cam = explain_step(trk.model, before, trk._to_tensor(crop), cam_method)
+            logits = trk.last["cls"]  # the step's own response (explain_step's is the same map)
             e = np.exp(logits - logits.max(0, keepdims=True))
-            resp = (e[1] / e.sum(0)).reshape(geo.score_size, geo.score_size)
+            resp = e[1] / e.sum(0)
             resp = (resp - resp.min()) / max(resp.max() - resp.min(), 1e-9)  # contrast for display
             # models may use different crop sizes: show every tile at one size
             tiles = [cv2.resize(t, (256, 256)) for t in (crop.copy(), _overlay(crop, resp), _overlay(crop, cam))]
-            cam_label = {"hirescam": "HiResCAM", "gradcam": "Grad-CAM"}[cam_method]
-            for tile, label in zip(tiles, (name, "response", cam_label)):
+            for tile, label in zip(tiles, (name, "response", CAM_METHODS[cam_method])):
                 draw_text(tile, label)
             rows.append(np.concatenate(tiles, axis=1))
         panel = np.concatenate(rows, axis=0)
