@@ -35,11 +35,9 @@ def training_slope(checkpoint: str, root: str, jitter: float, samples: int, seed
     from tdatrack.data.sampler import AugmentConfig, TrackingSamples
     from tdatrack.data.train_sets import open_train_set
     from tdatrack.geometry import decode_loc
-    from tdatrack.models.checkpoint import build_model, load_checkpoint
-    from tdatrack.models.zoo import resolve_checkpoint
+    from tdatrack.tracking.tracker import Tracker
 
-    state, cfg, _ = load_checkpoint(resolve_checkpoint(checkpoint))
-    net = build_model(state, cfg, checkpoint).eval()
+    net = Tracker.from_checkpoint(checkpoint, device="cpu", fast=False).model
     geo = net.geometry
     ds = TrackingSamples([open_train_set("frames", root, "", None)], geo, samples, NUM_PREV, FRAME_RANGE,
                          search_aug=AugmentConfig(shift=0, scale=jitter, blur=0, color=0),
@@ -62,7 +60,6 @@ def _tracking_ratios(job):
     import torch
 
     from tdatrack.geometry import decode_loc
-    from tdatrack.tracking.crop import context_size
     from tdatrack.tracking.tracker import Tracker
 
     torch.set_num_threads(1)
@@ -81,7 +78,7 @@ def _tracking_ratios(job):
             keep = None
             for f in FACTORS:
                 hyp = trk._search(image, centre, size * f)  # changes neither the state nor the box
-                scale_z = geo.exemplar_size / context_size(*(size * f), trk.config.context_amount)
+                scale_z = geo.exemplar_size / trk._search_size(size * f, image.shape)  # as _search cut it
                 p = decode_loc(hyp.maps["loc"], geo)[centre_cell] / scale_z
                 out[f].append(np.sqrt(p[2] * p[3] / (size[0] * size[1])))
                 if f == 1.0:
@@ -140,25 +137,23 @@ def main(argv=None) -> int:
     except TdaError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    for ck in args.checkpoints:
-        try:
-            slope = training_slope(ck, args.train_root or args.root, args.jitter, args.samples)
-        except TdaError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        print(f"{ck}: training distribution (jitter {args.jitter}): slope of log predicted on log true "
-              f"size {slope:.2f} (1 measures, 0 ignores)")
-        with ProcessPoolExecutor(args.workers) as pool:
+    oracle = {"own": "its own box", "size": "the true size imposed",
+              "area": "the true area at its own aspect ratio"} if args.oracle else {}
+    with ProcessPoolExecutor(args.workers) as pool:  # one pool for every checkpoint and figure
+        for ck in args.checkpoints:
+            try:
+                slope = training_slope(ck, args.train_root or args.root, args.jitter, args.samples)
+            except TdaError as exc:
+                print(f"error: {exc}", file=sys.stderr)
+                return 2
+            print(f"{ck}: training distribution (jitter {args.jitter}): slope of log predicted on log true "
+                  f"size {slope:.2f} (1 measures, 0 ignores)")
             parts = list(pool.map(_tracking_ratios, [(ck, s, args.every) for s in seqs]))
-        row = "  ".join(f"x{f:g}: {np.median(np.concatenate([q[f] for q in parts])):.2f}" for f in FACTORS)
-        print(f"{ck}: tracking, box x f at the true centre, predicted / true size (1 measures, f ignores): {row}")
-        if args.oracle:
-            for mode in ("own", "size", "area"):
-                with ProcessPoolExecutor(args.workers) as pool:
-                    preds = list(pool.map(_oracle, [(ck, s, mode) for s in seqs]))
+            row = "  ".join(f"x{f:g}: {np.median(np.concatenate([q[f] for q in parts])):.2f}" for f in FACTORS)
+            print(f"{ck}: tracking, box x f at the true centre, predicted / true size (1 measures, f ignores): {row}")
+            for mode, what in oracle.items():
+                preds = list(pool.map(_oracle, [(ck, s, mode) for s in seqs]))
                 r = evaluate_tracker(ck, [s.gt for s in seqs], preds, sequences=[s.name for s in seqs])
-                what = {"own": "its own box", "size": "the true size imposed",
-                        "area": "the true area at its own aspect ratio"}[mode]
                 print(f"{ck}: success with {what}: {r.success():.3f}")
     return 0
 

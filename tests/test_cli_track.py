@@ -188,9 +188,9 @@ def test_class_activation_map_of_the_shipped_model_sits_on_the_target(tmp_path):
         trk.init(seq.load_frame(0), seq.init_box)
         g = trk.geometry
         for k in range(1, len(seq)):
-            before, center = trk.state, trk.center.copy()
-            s_x = trk._search_size(trk.size, (180, 320)) * g.instance_size / g.exemplar_size
-            trk.track(seq.load_frame(k))
+            before, center, frame = trk.state, trk.center.copy(), seq.load_frame(k)
+            s_x = trk._search_size(trk.size, frame.shape) * g.instance_size / g.exemplar_size
+            trk.track(frame)
             x = trk._to_tensor(trk.last["crop"])
             _, cam = explain_step(trk.model, before, x)
             n = cam.shape[0]
