@@ -65,7 +65,7 @@ def stages(tracker, frames, box, reps: int = 15):
             mem = net.grader.transformer.encode(src, st.memory, net.hw)
             dec = net.grader.transformer.decode(src, mem)
             t4 = time.perf_counter()
-            o = net.grader.heads(dec, net.hw)
+            o = net.grader.heads(dec, net.hw, xf[:, 0])
             t5 = time.perf_counter()
             tracker._postprocess(o["cls"][0].numpy(), o["cen"][0].numpy().reshape(-1), o["loc"][0].numpy(),
                                  geo.exemplar_size / s_z, tracker.center, tracker.size, img.shape)

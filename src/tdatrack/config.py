@@ -39,6 +39,12 @@ class ModelConfig:
     # Reproduce the official code's two `.view` shuffles (spec §1.2 a/b); needed
     # by the published weights, wrong for anything trained here.
     legacy_layout: bool = False
+    # A scale branch: the search features themselves (not only their correlation with the
+    # template) added to the regression tower's input. The correlation keeps where the target is
+    # but little of how large it is: a linear probe reads the target's size from the search
+    # features (held-out R^2 0.58) and not from the correlation (benchmarks/ablation.md). Off in
+    # TCTrack and the official weights.
+    scale_branch: bool = False
 
 
 @dataclass

@@ -43,7 +43,7 @@ def explain_step(net: TCTrackNet, state: TrackState, x: torch.Tensor, method: st
         feat = xf[:, 0].detach().requires_grad_(True)
         src = net.similarity(feat, state.zf)
         memory = net.grader.transformer.encode(src, state.memory, net.hw)
-        out = net.grader.heads(net.grader.transformer.decode(src, memory), net.hw)
+        out = net.grader.heads(net.grader.transformer.decode(src, memory), net.hw, feat)
         fg = torch.softmax(out["cls"], dim=1)[0, 1]
         best = int(fg.flatten().argmax())
         out["cls"][0, 1].flatten()[best].backward()

@@ -98,6 +98,13 @@ class Grader(nn.Module):
         self.convcls = nn.Sequential(*_tower(d, cfg.head_convs))
         self.cls1 = nn.Conv2d(d, 2, 3, padding=1)  # 2-way foreground/background
         self.cls2 = nn.Conv2d(d, 1, 3, padding=1)  # soft-centre logit
+        self.side = None
+        if cfg.scale_branch:
+            # a kernel the template's feature size makes the output line up with the correlation's
+            # cells; the stride-2 conv then brings it to the score grid as conv2 does
+            t = Geometry.from_config(cfg).template_feat
+            self.side = nn.Sequential(nn.Conv2d(cin, d, t, bias=False), nn.BatchNorm2d(d), nn.ReLU(inplace=True),
+                                      nn.Conv2d(d, d, 3, stride=2, padding=1))
         self.transformer = TemporalTransformer(
             d, cfg.nhead, cfg.num_encoder_layers, cfg.num_decoder_layers, cfg.dim_feedforward,
             cfg.dropout, cfg.tif_hidden, cfg.legacy_layout,
@@ -110,12 +117,18 @@ class Grader(nn.Module):
         # has zero IoU and so no IoU-loss gradient when training from scratch
         with torch.no_grad():
             self.convloc[-1].bias.fill_(math.tanh(cfg.exemplar_size / 4 / (cfg.instance_size // 2)))
+            if self.side is not None:  # starts as the plain network, so a fine-tune can add it
+                nn.init.zeros_(self.side[-1].weight)
+                nn.init.zeros_(self.side[-1].bias)
 
-    def heads(self, tokens: torch.Tensor, hw: tuple[int, int]) -> dict[str, torch.Tensor]:
+    def heads(self, tokens: torch.Tensor, hw: tuple[int, int], xf: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Decoder tokens (B, S, d) → head maps; ``xf`` (B, C, H, W), the frame's search
+        features, feeds the scale branch when the network has one."""
         b, s, c = tokens.shape
         res = tokens.transpose(1, 2).reshape(b, c, *hw)
         feat = self.convcls(res)
-        return {"cls": self.cls1(feat), "cen": self.cls2(feat), "loc": self.convloc(res)}
+        loc_in = res if self.side is None else res + self.side(xf)
+        return {"cls": self.cls1(feat), "cen": self.cls2(feat), "loc": self.convloc(loc_in)}
 
 
 def set_exact_numerics(model: nn.Module, exact: bool = True) -> nn.Module:
@@ -199,7 +212,7 @@ class TCTrackNet(nn.Module):
         xf, (w1, w2) = self.backbone(x.unsqueeze(1), (state.window1, state.window2))
         src = self.similarity(xf[:, 0], state.zf)
         memory = self.grader.transformer.encode(src, state.memory, self.hw)
-        out = self.grader.heads(self.grader.transformer.decode(src, memory), self.hw)
+        out = self.grader.heads(self.grader.transformer.decode(src, memory), self.hw, xf[:, 0])
         out["memory"] = memory
         return out, TrackState(state.zf, w1, w2, self._handover(memory))
 
@@ -226,7 +239,7 @@ class TCTrackNet(nn.Module):
             mems.append(memory)
             sims.append(src)
             if decode_all or t == l - 1:
-                outs.append(self.grader.heads(self.grader.transformer.decode(src, memory), self.hw))
+                outs.append(self.grader.heads(self.grader.transformer.decode(src, memory), self.hw, xf[:, t]))
         s, d = self.hw, self.cfg.d_model
 
         def maps(tokens):

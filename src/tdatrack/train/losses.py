@@ -25,6 +25,9 @@ class LossConfig:
     w_discle: float = 1.0
     w_ce: float = 1.0
     w_bce: float = 1.0
+    # |log(w / w_gt)| + |log(h / h_gt)| on the positives, inside loc_weight: the IoU loss barely
+    # pulls on the size when the box is nearly right, and a tiny net learns none (ablation.md)
+    w_logsize: float = 0.0
     legacy_saturation: bool = False  # the official loss: no gradient where |loc| >= 1
 
 
@@ -99,10 +102,25 @@ def iou_discle_losses(pred_loc: torch.Tensor, label_loc: torch.Tensor, weight: t
     return (l_iou * w).sum() / norm, (l_dis * w).sum() / norm
 
 
+def log_size_loss(pred_loc: torch.Tensor, label_loc: torch.Tensor, weight: torch.Tensor, geo: Geometry) -> torch.Tensor:
+    """Weighted mean over the cells of |log(w / w_gt)| + |log(h / h_gt)| (sizes floored at 1 px)."""
+    pb = decode_boxes(pred_loc.float(), geo, saturated_grad=True)
+    gb = decode_boxes(label_loc.float(), geo)
+    err = sum((torch.log((pb[..., i + 2] - pb[..., i]).clamp(min=1.0)) -
+               torch.log((gb[..., i + 2] - gb[..., i]).clamp(min=1.0))).abs() for i in (0, 1))
+    w = weight.flatten(1)
+    return (err * w).sum() / _global_sum(w.sum()).clamp(min=1e-6)
+
+
 def tracking_loss(out: dict, batch: dict, geo: Geometry, cfg: LossConfig) -> dict[str, torch.Tensor]:
     ce = cls_ce_loss(out["cls"], batch["label_cls"])
     bce = bce_loss(out["cen"], batch["label_cen"])
     iou, dis = iou_discle_losses(out["loc"], batch["label_loc"], batch["weight_loc"], geo,
                                  saturated_grad=not cfg.legacy_saturation)
-    total = cfg.loc_weight * (cfg.w_iou * iou + cfg.w_discle * dis) + cfg.cls_weight * (cfg.w_ce * ce + cfg.w_bce * bce)
-    return {"total": total, "ce": ce, "bce": bce, "iou": iou, "discle": dis}
+    loc = cfg.w_iou * iou + cfg.w_discle * dis
+    losses = {"ce": ce, "bce": bce, "iou": iou, "discle": dis}
+    if cfg.w_logsize:  # logged only when used: the logs of every other run keep their columns
+        losses["logsize"] = log_size_loss(out["loc"], batch["label_loc"], batch["weight_loc"], geo)
+        loc = loc + cfg.w_logsize * losses["logsize"]
+    total = cfg.loc_weight * loc + cfg.cls_weight * (cfg.w_ce * ce + cfg.w_bce * bce)
+    return {"total": total, **losses}

@@ -1,0 +1,148 @@
+"""The optional scale branch (model.scale_branch) and the log-size loss (loss.w_logsize)."""
+
+import copy
+import math
+
+import numpy as np
+import torch
+
+from helpers import dark_images, random_net, tiny_config
+from test_training import _fixed_batch, sets, small_cfg
+from tdatrack.config import TrackConfig, TrackerConfig
+from tdatrack.geometry import Geometry
+from tdatrack.models.checkpoint import save_checkpoint
+from tdatrack.models.network import TCTrackNet
+from tdatrack.tracking.engine import FastStep
+from tdatrack.train.engine import Trainer
+from tdatrack.train.losses import LossConfig, log_size_loss, tracking_loss
+
+
+def _clip(net, seed=3):
+    g = net.geometry
+    return dark_images(1, g.exemplar_size, seed=seed)[:, 0], dark_images(3, g.instance_size, seed=seed + 1)
+
+
+def test_a_new_branch_starts_as_the_plain_network():
+    plain = random_net(tiny_config())
+    branched = TCTrackNet(tiny_config(scale_branch=True)).eval()
+    missing, unexpected = branched.load_state_dict(plain.state_dict(), strict=False)
+    assert not unexpected and missing and all(k.startswith("grader.side.") for k in missing)
+    z, frames = _clip(plain)
+    with torch.no_grad():
+        a, b = plain.forward_clip(z, frames, decode_all=True), branched.forward_clip(z, frames, decode_all=True)
+    for k in ("cls", "cen", "loc"):
+        assert torch.equal(a[k], b[k]), k
+
+
+def test_the_branch_moves_only_the_regression_and_steps_equal_the_clip():
+    net = random_net(tiny_config(scale_branch=True))
+    g = net.geometry
+    assert net.grader.side[0].kernel_size == (g.template_feat, g.template_feat)
+    plain = random_net(tiny_config())
+    plain.load_state_dict({k: v for k, v in net.state_dict().items() if not k.startswith("grader.side.")})
+    z, frames = _clip(net)
+    fast = FastStep(net)
+    with torch.no_grad():
+        clip = net.forward_clip(z, frames, decode_all=True)
+        ref = plain.forward_clip(z, frames, decode_all=True)
+        assert torch.equal(clip["cls"], ref["cls"]) and (clip["loc"] - ref["loc"]).abs().max() > 1e-3
+        s1 = net.init_state(net.template_features(z), frames[:, 0])
+        s2 = fast.init(z, frames[:, 0])
+        for t in range(3):
+            o1, s1 = net.step(s1, frames[:, t])
+            o2, s2 = fast.step(s2, frames[:, t])
+            for k in ("cls", "cen", "loc"):
+                assert torch.allclose(o1[k], clip[k][:, t], atol=1e-5), (k, t)
+                assert torch.allclose(o1[k], o2[k], atol=1e-4), (k, t)
+
+
+def test_onnx_export_carries_the_branch(tmp_path):
+    from tdatrack.export.onnx import export_onnx
+
+    from test_export import _scene
+    from tdatrack.tracking.tracker import Tracker
+
+    net = random_net(tiny_config(scale_branch=True), seed=5)
+    export_onnx(net, TrackConfig(), tmp_path, fp16=False)
+    frames, box = _scene(15, seed=6)
+    ref = Tracker(net, TrackConfig(), device="cpu", fast=False)
+    onx = Tracker.from_onnx(tmp_path)
+    ref.init(frames[0], box)
+    onx.init(frames[0], box)
+    for f in frames[1:]:
+        a, _ = ref.track(f)
+        b, _ = onx.track(f)
+        assert np.abs(np.subtract(a, b)).max() <= 0.5
+        loc = np.abs(ref.last["loc"]).max()
+        assert np.abs(ref.last["loc"] - onx.last["loc"]).max() < 1e-5 * max(1.0, loc), loc
+
+
+def _loc_of(boxes, geo):
+    """tanh-space (l, r, t, b) maps (B, 4, S, S) of one box (x1, y1, x2, y2) per sample, every cell."""
+    n = geo.score_size
+    px = geo.offset + geo.score_stride * torch.arange(n, dtype=torch.float64)
+    gy, gx = torch.meshgrid(px, px, indexing="ij")
+    out = []
+    for x1, y1, x2, y2 in boxes:
+        d = torch.stack([gx - x1, x2 - gx, gy - y1, y2 - gy])
+        out.append(torch.tanh(d / geo.scale))
+    return torch.stack(out).float()
+
+
+def test_log_size_loss_has_known_values():
+    geo = Geometry.from_config(tiny_config())
+    c = (geo.instance_size - 1) / 2
+    gt = [(c - 20, c - 10, c + 20, c + 10)]
+    label = _loc_of(gt, geo)
+    weight = torch.zeros(1, 1, geo.score_size, geo.score_size)
+    m = geo.score_size // 2
+    weight[0, 0, m, m] = 1.0
+    assert log_size_loss(label, label, weight, geo).item() < 1e-4
+    wide = _loc_of([(c - 40, c - 10, c + 40, c + 10)], geo)  # twice as wide, same height
+    assert math.isclose(log_size_loss(wide, label, weight, geo).item(), math.log(2), rel_tol=1e-3)
+    both = _loc_of([(c - 10, c - 5, c + 10, c + 5)], geo)  # half the size on both axes
+    assert math.isclose(log_size_loss(both, label, weight, geo).item(), 2 * math.log(2), rel_tol=1e-3)
+
+
+def test_w_logsize_enters_the_total_and_the_logs_only_when_set():
+    geo = Geometry.from_config(tiny_config())
+    c = (geo.instance_size - 1) / 2
+    label = _loc_of([(c - 20, c - 10, c + 20, c + 10)], geo)
+    s = geo.score_size
+    batch = {"label_cls": torch.zeros(1, 1, s, s), "label_cen": torch.zeros(1, 1, s, s), "label_loc": label,
+             "weight_loc": torch.ones(1, 1, s, s)}
+    out = {"cls": torch.zeros(1, 2, s, s), "cen": torch.zeros(1, 1, s, s),
+           "loc": _loc_of([(c - 40, c - 10, c + 40, c + 10)], geo)}
+    plain = tracking_loss(out, batch, geo, LossConfig())
+    assert "logsize" not in plain
+    cfg = LossConfig(w_logsize=2.0)
+    with_size = tracking_loss(out, batch, geo, cfg)
+    expected = plain["total"] + cfg.loc_weight * 2.0 * with_size["logsize"]
+    assert with_size["logsize"] > 0.5 and torch.isclose(with_size["total"], expected)
+
+
+def test_a_fine_tune_adds_the_branch_to_a_plain_checkpoint_and_trains_it(tmp_path):
+    plain = random_net(tiny_config())
+    ck = save_checkpoint(tmp_path / "plain.pt", plain.state_dict(), TrackerConfig(model=tiny_config()))
+    cfg = small_cfg(tmp_path / "run", da=False, freeze_epochs=0, batch_size=4)
+    cfg.model = tiny_config(scale_branch=True)
+    cfg.pretrained = str(ck)
+    cfg.loss.w_logsize = 3.0
+    cfg.optim.base_lr = 0.005
+    tr = Trainer(cfg, device="cpu", sets=sets(), progress=False)
+    state = tr.model.state_dict()
+    assert all(torch.equal(state[k], v) for k, v in plain.state_dict().items())
+    assert not tr.model.grader.side[-1].weight.any()
+    tr._set_mode(1)
+    tr._build_optimizer(1)
+    batch = _fixed_batch(tr, "source")
+    before = copy.deepcopy(tr.model.grader.side.state_dict())
+    losses = []
+    for _ in range(6):
+        logs = tr.step(batch, None)
+        losses.append(logs["logsize"])
+        assert tr.optimizer_step(logs)
+    assert all(not torch.equal(v, before[k]) for k, v in tr.model.grader.side.state_dict().items()
+               if k.endswith("weight"))
+    assert losses[-1] < losses[0]
+    assert np.isfinite(losses).all()
