@@ -272,13 +272,19 @@ def test_taps_export_equals_torch(tmp_path):
     meta = export_onnx(net, TrackConfig(), tmp_path, fp16=False, xcorr="taps")
     assert meta["xcorr"] == "taps" and meta["inputs"]["step"]["zf"] == list(state_shapes(net, xcorr="taps")["zf"])
     assert meta["verification"]["step.loc"] < 1e-4
-    frames, box = _scene(15, seed=6)
+    assert_onnx_follows_torch(net, tmp_path, loc_tol=lambda loc: 1e-4)
+
+
+def assert_onnx_follows_torch(net, onnx_dir, loc_tol, frames: int = 15):
+    """The ONNX tracker of ``onnx_dir`` against the torch one over a scene: boxes within half a
+    pixel, raw regression maps within ``loc_tol(torch's map)``."""
+    images, box = _scene(frames, seed=6)
     ref = Tracker(net, TrackConfig(), device="cpu", fast=False)
-    onx = Tracker.from_onnx(tmp_path)
-    ref.init(frames[0], box)
-    onx.init(frames[0], box)
-    for f in frames[1:]:
+    onx = Tracker.from_onnx(onnx_dir)
+    ref.init(images[0], box)
+    onx.init(images[0], box)
+    for f in images[1:]:
         a, _ = ref.track(f)
         b, _ = onx.track(f)
         assert np.abs(np.subtract(a, b)).max() <= 0.5
-        assert np.abs(ref.last["loc"] - onx.last["loc"]).max() < 1e-4
+        assert np.abs(ref.last["loc"] - onx.last["loc"]).max() < loc_tol(ref.last["loc"])

@@ -14,6 +14,7 @@ from tdatrack.models.checkpoint import save_checkpoint
 from tdatrack.models.network import TCTrackNet
 from tdatrack.tracking.engine import FastStep
 from tdatrack.train.engine import Trainer
+from tdatrack.train.labels import make_labels
 from tdatrack.train.losses import LossConfig, log_size_loss, tracking_loss
 
 
@@ -57,36 +58,18 @@ def test_the_branch_moves_only_the_regression_and_steps_equal_the_clip():
 
 
 def test_onnx_export_carries_the_branch(tmp_path):
+    from test_export import assert_onnx_follows_torch
     from tdatrack.export.onnx import export_onnx
-
-    from test_export import _scene
-    from tdatrack.tracking.tracker import Tracker
 
     net = random_net(tiny_config(scale_branch=True), seed=5)
     export_onnx(net, TrackConfig(), tmp_path, fp16=False)
-    frames, box = _scene(15, seed=6)
-    ref = Tracker(net, TrackConfig(), device="cpu", fast=False)
-    onx = Tracker.from_onnx(tmp_path)
-    ref.init(frames[0], box)
-    onx.init(frames[0], box)
-    for f in frames[1:]:
-        a, _ = ref.track(f)
-        b, _ = onx.track(f)
-        assert np.abs(np.subtract(a, b)).max() <= 0.5
-        loc = np.abs(ref.last["loc"]).max()
-        assert np.abs(ref.last["loc"] - onx.last["loc"]).max() < 1e-5 * max(1.0, loc), loc
+    assert_onnx_follows_torch(net, tmp_path, loc_tol=lambda loc: 1e-5 * max(1.0, np.abs(loc).max()))
 
 
 def _loc_of(boxes, geo):
-    """tanh-space (l, r, t, b) maps (B, 4, S, S) of one box (x1, y1, x2, y2) per sample, every cell."""
-    n = geo.score_size
-    px = geo.offset + geo.score_stride * torch.arange(n, dtype=torch.float64)
-    gy, gx = torch.meshgrid(px, px, indexing="ij")
-    out = []
-    for x1, y1, x2, y2 in boxes:
-        d = torch.stack([gx - x1, x2 - gx, gy - y1, y2 - gy])
-        out.append(torch.tanh(d / geo.scale))
-    return torch.stack(out).float()
+    """Regression labels (B, 4, S, S) of one box (x1, y1, x2, y2) per sample, as training makes them."""
+    rng = np.random.default_rng(0)
+    return torch.stack([torch.from_numpy(make_labels(b, geo, rng)["label_loc"]) for b in boxes])
 
 
 def test_log_size_loss_has_known_values():

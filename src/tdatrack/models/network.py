@@ -177,6 +177,12 @@ class TCTrackNet(nn.Module):
         s = self.geometry.score_size
         return (s, s)
 
+    def complete_state_dict(self, state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """``state`` with the parameters of the branches that start at zero (the scale branch)
+        filled in from this network where absent, so a fine-tune can add them to a checkpoint."""
+        own = self.state_dict()
+        return {**{k: v for k, v in own.items() if k.startswith("grader.side.")}, **state}
+
     # ------------------------------------------------------------------ pieces
     def template_features(self, z: torch.Tensor) -> torch.Tensor:
         """Template crop (B, 3, Z, Z) → features (B, C, t, t); its temporal windows are discarded."""

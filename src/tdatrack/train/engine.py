@@ -179,11 +179,9 @@ class Trainer:
             state = load_weights(src)
         except TdaError as exc:  # name the config key: the shipped fine-tuning presets point at day-tiny
             raise TdaError(f"pretrained: {exc}") from None
-        own = self.model.state_dict()
-        # a scale branch added in a fine-tune starts from its zero init (model.scale_branch)
-        added = {k: v for k, v in own.items() if k.startswith("grader.side.") and k not in state}
-        check_state_dict(own, {**state, **added}, str(src))
-        self.model.load_state_dict({**state, **added})
+        state = self.model.complete_state_dict(state)  # a scale branch added here starts at zero
+        check_state_dict(self.model.state_dict(), state, str(src))
+        self.model.load_state_dict(state)
 
     @property
     def net(self) -> TCTrackNet:
