@@ -31,6 +31,9 @@ def run(args) -> int:
     if trainer.main:
         mode = (f"TDA ({cfg.da.discriminator.kind} discriminator, aligning {cfg.da.align})" if trainer.da
                 else "baseline (source only)")
+        if cfg.optim.train_only:
+            mode += f", training only {', '.join(cfg.optim.train_only)}"
+            mode += ", on cached backbone features" if cfg.optim.feature_cache else ""
         print(f"training {mode} on {trainer.device}, {trainer.world} process(es); output {cfg.out}")
     last = trainer.train()
     if trainer.main:

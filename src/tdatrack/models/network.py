@@ -223,9 +223,19 @@ class TCTrackNet(nn.Module):
         return out, TrackState(state.zf, w1, w2, self._handover(memory))
 
     # ------------------------------------------------------------------ training
-    def forward(self, template: torch.Tensor, frames: torch.Tensor, decode_all: bool = False):
-        """Same as :meth:`forward_clip` (so DistributedDataParallel can wrap the network)."""
+    def forward(self, template: torch.Tensor, frames: torch.Tensor, decode_all: bool = False,
+                features: bool = False):
+        """:meth:`forward_clip`, or :meth:`forward_features` when ``features`` (the inputs are
+        then backbone features); one entry point so DistributedDataParallel can wrap both."""
+        if features:
+            return self.forward_features(template, frames, decode_all)
         return self.forward_clip(template, frames, decode_all)
+
+    def clip_features(self, template: torch.Tensor, frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Backbone features of a training clip: zf (B, C, t, t) and xf (B, L, C, s, s)."""
+        zf = self.template_features(template)  # first: BatchNorm's running statistics follow the call order
+        xf, _ = self.backbone(frames)
+        return zf, xf
 
     def forward_clip(self, template: torch.Tensor, frames: torch.Tensor, decode_all: bool = False) -> dict[str, torch.Tensor]:
         """Template (B, 3, Z, Z) and search frames (B, L, 3, X, X), oldest first.
@@ -234,9 +244,12 @@ class TCTrackNet(nn.Module):
         ``decode_all``), ``memory`` M_1..M_L (B, L, d, S, S) and the similarity features
         ``similarity`` F_1..F_L (B, L, d, S, S) that domain alignment uses.
         """
-        b, l = frames.shape[:2]
-        zf = self.template_features(template)
-        xf, _ = self.backbone(frames)
+        return self.forward_features(*self.clip_features(template, frames), decode_all)
+
+    def forward_features(self, zf: torch.Tensor, xf: torch.Tensor, decode_all: bool = False) -> dict[str, torch.Tensor]:
+        """:meth:`forward_clip` from the backbone features of :meth:`clip_features` (what a
+        frozen backbone's feature cache stores)."""
+        b, l = xf.shape[:2]
         memory = self.initial_memory(xf[:, 0], zf)
         mems, sims, outs = [], [], []
         for t in range(l):

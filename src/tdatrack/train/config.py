@@ -57,6 +57,18 @@ class OptimConfig:
     amp: bool = True  # bf16 autocast on CUDA (ignored on the CPU)
     freeze_bn: bool = False  # every BatchNorm in eval mode (running statistics fixed)
     sync_bn: bool = True  # SyncBatchNorm under multi-GPU DDP (CUDA only; gloo keeps per-process stats)
+    optimizer: str = "sgd"  # "sgd" (the paper) or "adam" (weight_decay as Adam's L2 term)
+    # parameter-name prefixes that train (e.g. grader.convloc): every other parameter and
+    # BatchNorm stays fixed in every epoch, whatever freeze_epochs and train_layers say
+    train_only: list[str] = field(default_factory=list)
+    # with train_only: the fixed BatchNorm layers outside the backbone still re-estimate their
+    # running statistics on the fine-tune's data (their weights stay fixed)
+    bn_adapt: bool = False
+    # with the backbone fixed in every epoch: draw the epoch's iters_per_epoch x batch_size
+    # samples once, keep their backbone features and revisit them each epoch in a new order
+    # (a head fine-tune then costs the grader's forward/backward only; resume redraws them)
+    feature_cache: bool = False
+    feature_cache_half: bool = True  # keep the cached features in float16 (half the memory)
 
 
 @dataclass
@@ -109,11 +121,14 @@ def load_train_config(config: str | None, overrides: list[str] | None = None) ->
         if base:  # a preset (or file) under this one
             from ..config import to_dict
 
-            data = merge(to_dict(load_train_config(base)), data)
+            sibling = path.parent / base  # a file beside this one, else a preset or a path from here
+            data = merge(to_dict(load_train_config(str(sibling) if sibling.is_file() else base)), data)
     data = apply_overrides(data, list(overrides or []))
     cfg = from_dict(TrainConfig, data, where)
     if cfg.da.align not in ("memory", "features", "both"):
         raise TdaError(f"{where}: da.align must be memory, features or both, got {cfg.da.align!r}")
     if cfg.da.discriminator.kind not in ("tc", "plain"):
         raise TdaError(f"{where}: da.discriminator.kind must be tc or plain")
+    if cfg.optim.optimizer not in ("sgd", "adam"):
+        raise TdaError(f"{where}: optim.optimizer must be sgd or adam, got {cfg.optim.optimizer!r}")
     return cfg

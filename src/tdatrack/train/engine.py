@@ -111,6 +111,14 @@ class Trainer:
                            f"(the layers are {', '.join(known)})")
         if cfg.pretrained:
             self._load_pretrained(cfg.pretrained)
+        names = [n for n, _ in self.model.named_parameters()]
+        if bad := [p for p in opt.train_only if not any(n.startswith(p) for n in names)]:
+            tops = sorted({".".join(n.split(".")[:2]) for n in names})
+            raise TdaError(f"optim.train_only: {', '.join(bad)} names no parameter "
+                           f"(the modules are {', '.join(tops)})")
+        if opt.feature_cache and not all(self._backbone_fixed(e) for e in {0, min(opt.freeze_epochs, opt.epochs - 1)}):
+            raise TdaError("optim.feature_cache needs the backbone fixed in every epoch: set optim.train_only "
+                           "(no backbone. prefix), or optim.train_layers: [] ")
         self.geo = self.model.geometry
         if self.world > 1 and self.device.type == "cuda" and opt.sync_bn:
             self.model = nn.SyncBatchNorm.convert_sync_batchnorm(self.model)
@@ -126,6 +134,7 @@ class Trainer:
         if self.da:
             self.d_opt = torch.optim.Adam(self.discs.parameters(), lr=cfg.da.d_lr, betas=tuple(cfg.da.d_betas))
         self.start_epoch = 0
+        self.cache: dict[str, dict[str, torch.Tensor]] = {}
         self.opt = None
         self.ddp = None
         self._resume_opt_state = None
@@ -150,7 +159,7 @@ class Trainer:
             raise TdaError("data.source is empty: training needs labelled source data")
         return out
 
-    def _loader(self, domain: str, epoch: int):
+    def _samples(self, domain: str, epoch: int):
         from ..data.sampler import TrackingSamples
 
         cfg = self.cfg
@@ -162,12 +171,56 @@ class Trainer:
                              legacy_positive=cfg.data.legacy_positive, num_use=num_use,
                              lowlight=cfg.data.lowlight if domain == "source" else 0.0)
         ds.set_epoch(epoch)
+        return ds
+
+    def _loader(self, domain: str, epoch: int):
+        if self.cache:
+            return self._cached_batches(domain, epoch)
+        cfg = self.cfg
+        length = cfg.optim.iters_per_epoch * cfg.optim.batch_size
+        ds = self._samples(domain, epoch)
         # this process's share of each global batch, in order
         idx = [i for i in range(length) if (i // self.micro) % self.world == self.rank]
         sub = torch.utils.data.Subset(ds, idx)
         return torch.utils.data.DataLoader(sub, batch_size=self.micro, shuffle=False, num_workers=cfg.data.workers,
                                            collate_fn=_collate, drop_last=True,
                                            pin_memory=self.device.type == "cuda")
+
+    @torch.no_grad()
+    def _build_cache(self, domain: str, log) -> None:
+        """Epoch 0's samples of ``domain`` as backbone features plus their labels (on the CPU).
+        Every process keeps all of them (it takes its share of each batch in ``_cached_batches``)."""
+        ds = self._samples(domain, 0)
+        loader = torch.utils.data.DataLoader(ds, batch_size=self.micro, shuffle=False, num_workers=self.cfg.data.workers,
+                                             collate_fn=_collate, pin_memory=self.device.type == "cuda")
+        dtype = torch.float16 if self.cfg.optim.feature_cache_half else torch.float32
+        parts: dict[str, list[torch.Tensor]] = {}
+        t0 = time.perf_counter()
+        from tqdm import tqdm
+
+        for batch in tqdm(loader, desc=f"feature cache ({domain})", disable=not self.progress, leave=False):
+            batch = self._to(batch)
+            with self._autocast():
+                zf, xf = self.model.clip_features(batch.pop("template"), batch.pop("search"))
+            for k, v in {"zf": zf.to(dtype), "xf": xf.to(dtype), **batch}.items():
+                parts.setdefault(k, []).append(v.cpu())
+        self.cache[domain] = {k: torch.cat(v) for k, v in parts.items()}
+        if self.main:
+            gb = sum(v.numel() * v.element_size() for v in self.cache[domain].values()) / 2 ** 30
+            log(f"feature cache ({domain}): {len(ds)} samples, {gb:.2f} GiB, {time.perf_counter() - t0:.0f} s")
+
+    def _cached_batches(self, domain: str, epoch: int):
+        """This process's micro-batches of the cached samples, in the order ``_loader`` deals
+        images out: epoch 0 in the order drawn (the same batches as without the cache),
+        later epochs in a new seeded order."""
+        cache = self.cache[domain]
+        n = len(cache["xf"])
+        order = np.arange(n) if epoch == 0 else np.random.default_rng(
+            [self.cfg.seed % 2 ** 32, epoch, domain == "target"]).permutation(n)
+        dtype = torch.float32
+        for c in range(self.rank, n // self.micro, self.world):
+            idx = torch.from_numpy(order[c * self.micro:(c + 1) * self.micro])
+            yield {k: v[idx].to(dtype) if k in ("zf", "xf") else v[idx] for k, v in cache.items()}
 
     # ------------------------------------------------------------------ weights
     def _load_pretrained(self, path: str) -> None:
@@ -191,6 +244,13 @@ class Trainer:
     def _frozen(self, epoch: int) -> tuple[set[str], set[str]]:
         """(frozen parameter names, names of modules whose BN runs in eval mode)."""
         cfg = self.cfg.optim
+        if cfg.train_only:
+            prefixes = tuple(cfg.train_only)
+            frozen = {n for n, _ in self.model.named_parameters() if not n.startswith(prefixes)}
+            bn_eval = {n for n, m in self.model.named_modules() if isinstance(m, nn.modules.batchnorm._BatchNorm)
+                       and (m.weight is None or f"{n}.weight" in frozen)
+                       and not (cfg.bn_adapt and not n.startswith("backbone."))}
+            return frozen, bn_eval
         if epoch < cfg.freeze_epochs:
             frozen = {n for n, _ in self.model.named_parameters()
                       if n.startswith("backbone.") or n.startswith("grader.transformer.encoder.")}
@@ -202,6 +262,19 @@ class Trainer:
         bn_eval = {f"backbone.{n}" for n, _ in self.model.backbone.named_children() if n not in cfg.train_layers}
         return frozen, bn_eval
 
+    @staticmethod
+    def _bn_fixed(name: str, bn_eval: set[str]) -> bool:
+        return any(name == b or name.startswith(b + ".") for b in bn_eval)
+
+    def _backbone_fixed(self, epoch: int) -> bool:
+        """No backbone parameter trains and every backbone BatchNorm keeps its statistics."""
+        frozen, bn_eval = self._frozen(epoch)
+        if any(n.startswith("backbone.") and n not in frozen for n, _ in self.model.named_parameters()):
+            return False
+        return self.cfg.optim.freeze_bn or all(
+            self._bn_fixed(f"backbone.{n}", bn_eval) for n, m in self.model.backbone.named_modules()
+            if isinstance(m, nn.modules.batchnorm._BatchNorm))
+
     def _set_mode(self, epoch: int) -> None:
         frozen, bn_eval = self._frozen(epoch)
         for n, p in self.model.named_parameters():
@@ -211,7 +284,7 @@ class Trainer:
         self.model.train()
         for name, m in self.model.named_modules():
             if isinstance(m, nn.modules.batchnorm._BatchNorm):
-                if self.cfg.optim.freeze_bn or any(name == b or name.startswith(b + ".") for b in bn_eval):
+                if self.cfg.optim.freeze_bn or self._bn_fixed(name, bn_eval):
                     m.eval()
         self.discs.train()
 
@@ -225,7 +298,11 @@ class Trainer:
             groups[key].append(p)
         base = {"backbone": cfg.base_lr * cfg.backbone_lr_mult, "encoder": cfg.encoder_lr, "head": cfg.base_lr}
         param_groups = [{"params": ps, "name": k, "initial_lr": base[k], "lr": base[k]} for k, ps in groups.items() if ps]
-        self.opt = torch.optim.SGD(param_groups, lr=cfg.base_lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay)
+        if cfg.optimizer == "adam":
+            self.opt = torch.optim.Adam(param_groups, lr=cfg.base_lr, weight_decay=cfg.weight_decay)
+        else:
+            self.opt = torch.optim.SGD(param_groups, lr=cfg.base_lr, momentum=cfg.momentum,
+                                       weight_decay=cfg.weight_decay)
         if self.world > 1:
             from torch.nn.parallel import DistributedDataParallel as DDP
 
@@ -252,6 +329,14 @@ class Trainer:
     def _to(self, batch: dict) -> dict:
         return {k: v.to(self.device, non_blocking=True) for k, v in batch.items()}
 
+    def _forward(self, *batches: dict) -> dict:
+        """The network on one batch or several concatenated: image clips, or the backbone
+        features of a feature cache."""
+        key = ("zf", "xf") if "xf" in batches[0] else ("template", "search")
+        a, b = (torch.cat([x[k] for x in batches]) if len(batches) > 1 else batches[0][k] for k in key)
+        with self._autocast():
+            return self.ddp(a, b, features=key[0] == "zf")
+
     def _autocast(self):
         if self.cfg.optim.amp and self.device.type == "cuda":
             return torch.autocast("cuda", dtype=torch.bfloat16)
@@ -277,8 +362,7 @@ class Trainer:
             return self._joint_step(source, target, last_micro, sync)
         if target is not None and self.da:
             with sync():  # target pass: gradients accumulate locally, synced with the source pass
-                with self._autocast():
-                    out_t = self.ddp(target["template"], target["search"])
+                out_t = self._forward(target)
                 adv = self._adv_loss(out_t)
                 g_loss = cfg.da.adv_weight * adv
                 if cfg.da.target_loss_weight > 0:
@@ -290,8 +374,7 @@ class Trainer:
             maps_t = {s: out_t[s].detach() for s in self.streams}
         ctx = nullcontext() if last_micro else sync()
         with ctx:
-            with self._autocast():
-                out_s = self.ddp(source["template"], source["search"])
+            out_s = self._forward(source)
             losses = tracking_loss(out_s, source, self.geo, cfg.loss)
             (losses["total"] / cfg.optim.accumulate).backward()
         for k, v in losses.items():
@@ -336,12 +419,10 @@ class Trainer:
         discriminator in training and brings it back at test)."""
         cfg = self.cfg
         logs: dict[str, float] = {}
-        n = source["template"].shape[0]
+        n = source["bbox"].shape[0]
         ctx = nullcontext() if last_micro else sync()
         with ctx:
-            with self._autocast():
-                out = self.ddp(torch.cat([source["template"], target["template"]]),
-                               torch.cat([source["search"], target["search"]]))
+            out = self._forward(source, target)
             out_s = {k: v[:n] for k, v in out.items()}
             out_t = {k: v[n:] for k, v in out.items()}
             losses = tracking_loss(out_s, source, self.geo, cfg.loss)
@@ -475,6 +556,9 @@ class Trainer:
         end = opt.epochs if stop_after is None else min(opt.epochs, stop_after)
         for epoch in range(self.start_epoch, end):
             self._set_mode(epoch)
+            if opt.feature_cache and not self.cache:
+                for domain in ("source", "target") if self.da else ("source",):
+                    self._build_cache(domain, log if self.main else (lambda _: None))
             rebuild = self.opt is None or epoch == opt.freeze_epochs
             if rebuild:
                 self._build_optimizer(epoch)
