@@ -216,7 +216,7 @@ class Trainer:
         cache = self.cache[domain]
         n = len(cache["xf"])
         order = np.arange(n) if epoch == 0 else np.random.default_rng(
-            [self.cfg.seed % 2 ** 32, epoch, domain == "target"]).permutation(n)
+            [self.cfg.seed % 2 ** 32, epoch, int(domain == "target")]).permutation(n)
         dtype = torch.float32
         for c in range(self.rank, n // self.micro, self.world):
             idx = torch.from_numpy(order[c * self.micro:(c + 1) * self.micro])
@@ -559,11 +559,11 @@ class Trainer:
             if opt.feature_cache and not self.cache:
                 for domain in ("source", "target") if self.da else ("source",):
                     self._build_cache(domain, log if self.main else (lambda _: None))
-            rebuild = self.opt is None or epoch == opt.freeze_epochs
-            if rebuild:
+            phase_change = epoch == opt.freeze_epochs and not opt.train_only  # train_only has one phase
+            if self.opt is None or phase_change:
                 self._build_optimizer(epoch)
                 # a resume inside a phase continues its momentum; the phase change resets it
-                if self._resume_opt_state is not None and epoch != opt.freeze_epochs:
+                if self._resume_opt_state is not None and not phase_change:
                     self.opt.load_state_dict(self._resume_opt_state)
                 self._resume_opt_state = None
             lrs = self._set_lr(epoch)
