@@ -179,12 +179,16 @@ class Trainer:
         cfg = self.cfg
         length = cfg.optim.iters_per_epoch * cfg.optim.batch_size
         ds = self._samples(domain, epoch)
-        # this process's share of each global batch, in order
-        idx = [i for i in range(length) if (i // self.micro) % self.world == self.rank]
+        idx = [i for c in self._my_chunks(length) for i in range(c * self.micro, (c + 1) * self.micro)]
         sub = torch.utils.data.Subset(ds, idx)
         return torch.utils.data.DataLoader(sub, batch_size=self.micro, shuffle=False, num_workers=cfg.data.workers,
                                            collate_fn=_collate, drop_last=True,
                                            pin_memory=self.device.type == "cuda")
+
+    def _my_chunks(self, n: int) -> range:
+        """This process's micro-batches among the ``n // micro`` of an epoch, in order: chunk c
+        goes to rank c % world, so each global batch is split over the processes."""
+        return range(self.rank, n // self.micro, self.world)
 
     @torch.no_grad()
     def _build_cache(self, domain: str, log) -> None:
@@ -199,11 +203,11 @@ class Trainer:
         from tqdm import tqdm
 
         for batch in tqdm(loader, desc=f"feature cache ({domain})", disable=not self.progress, leave=False):
-            batch = self._to(batch)
+            images = self._to({k: batch.pop(k) for k in ("template", "search")})  # the labels stay on the CPU
             with self._autocast():
-                zf, xf = self.model.clip_features(batch.pop("template"), batch.pop("search"))
-            for k, v in {"zf": zf.to(dtype), "xf": xf.to(dtype), **batch}.items():
-                parts.setdefault(k, []).append(v.cpu())
+                zf, xf = self.model.clip_features(images["template"], images["search"])
+            for k, v in {"zf": zf.to(dtype).cpu(), "xf": xf.to(dtype).cpu(), **batch}.items():
+                parts.setdefault(k, []).append(v)
         self.cache[domain] = {k: torch.cat(v) for k, v in parts.items()}
         if self.main:
             gb = sum(v.numel() * v.element_size() for v in self.cache[domain].values()) / 2 ** 30
@@ -217,10 +221,9 @@ class Trainer:
         n = len(cache["xf"])
         order = np.arange(n) if epoch == 0 else np.random.default_rng(
             [self.cfg.seed % 2 ** 32, epoch, int(domain == "target")]).permutation(n)
-        dtype = torch.float32
-        for c in range(self.rank, n // self.micro, self.world):
+        for c in self._my_chunks(n):
             idx = torch.from_numpy(order[c * self.micro:(c + 1) * self.micro])
-            yield {k: v[idx].to(dtype) if k in ("zf", "xf") else v[idx] for k, v in cache.items()}
+            yield {k: v[idx].float() if k in ("zf", "xf") else v[idx] for k, v in cache.items()}
 
     # ------------------------------------------------------------------ weights
     def _load_pretrained(self, path: str) -> None:
@@ -249,7 +252,7 @@ class Trainer:
             frozen = {n for n, _ in self.model.named_parameters() if not n.startswith(prefixes)}
             bn_eval = {n for n, m in self.model.named_modules() if isinstance(m, nn.modules.batchnorm._BatchNorm)
                        and (m.weight is None or f"{n}.weight" in frozen)
-                       and not (cfg.bn_adapt and not n.startswith("backbone."))}
+                       and (n.startswith("backbone.") or not cfg.bn_adapt)}
             return frozen, bn_eval
         if epoch < cfg.freeze_epochs:
             frozen = {n for n, _ in self.model.named_parameters()
@@ -558,7 +561,7 @@ class Trainer:
             self._set_mode(epoch)
             if opt.feature_cache and not self.cache:
                 for domain in ("source", "target") if self.da else ("source",):
-                    self._build_cache(domain, log if self.main else (lambda _: None))
+                    self._build_cache(domain, log)
             phase_change = epoch == opt.freeze_epochs and not opt.train_only  # train_only has one phase
             if self.opt is None or phase_change:
                 self._build_optimizer(epoch)
