@@ -3,7 +3,8 @@
 # and their night scores (benchmarks/ablation.md):
 #   bash benchmarks/make_tiny_models.sh [WORKDIR]
 # Everything runs on the CPU (2 cores: the day pre-training about 52 min, then each row of the
-# ablation fine-tunes it: Baseline about 8 min, TDA about 20 min); same seeds, same weights.
+# ablation fine-tunes it: Baseline about 8 min, TDA about 20 min; then the scale branch, about
+# 25 min a model); same seeds, same weights.
 # Sizes: cpu-tiny's 127-px template and 255-px search crop (until 2026-12-18 the pair shipped
 # at 103 / 199; benchmarks/ablation.md has both).
 # No stage uses the low-light augmentation (the presets set data.lowlight: 0.0): the baseline
@@ -48,5 +49,16 @@ for row in TDA Baseline; do
       --space penalty_k=0.15,0.3,0.6 --space window_influence=0.3,0.44 --space lr=0.02,0.05 \
       --save runs/tune-$row/tuned.pt
 done
-cp runs/tune-TDA/tuned.pt tda-tiny.pt
-cp runs/tune-Baseline/tuned.pt baseline-tiny.pt
+# stage 3, both models alike: the scale branch on normalised search features (model.scale_branch,
+# scale_branch_norm) fitted with the regression tower on the stage-2 network's cached features
+# (Adam, 10 passes over 9,184 samples; about 25 min each: 15 to cache, 10 to train). The TDA
+# model's samples include the mined night crops as pseudo-labelled clips, the baseline's are day
+# only. Then the box lr and window searched again on the night validation scenes (a 6-trial grid)
+tdatrack train --config "$HERE/configs/scale-tda.yaml" out=runs/scale-TDA
+tdatrack train --config "$HERE/configs/scale-baseline.yaml" out=runs/scale-Baseline
+for row in TDA Baseline; do
+  tdatrack tune --checkpoint runs/scale-$row/model.pt --root data/synth-val24/night --out runs/tune-scale-$row \
+      --workers 2 --space window_influence=0.3,0.44 --space lr=0.05,0.1,0.2 --save runs/tune-scale-$row/tuned.pt
+done
+cp runs/tune-scale-TDA/tuned.pt tda-tiny.pt
+cp runs/tune-scale-Baseline/tuned.pt baseline-tiny.pt

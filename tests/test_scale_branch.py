@@ -4,11 +4,13 @@ import copy
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from helpers import dark_images, random_net, tiny_config
 from test_training import _fixed_batch, sets, small_cfg
 from tdatrack.config import TrackConfig, TrackerConfig
+from tdatrack.errors import TdaError
 from tdatrack.geometry import Geometry
 from tdatrack.models.checkpoint import save_checkpoint
 from tdatrack.models.network import TCTrackNet
@@ -57,11 +59,33 @@ def test_the_branch_moves_only_the_regression_and_steps_equal_the_clip():
                 assert torch.allclose(o1[k], o2[k], atol=1e-4), (k, t)
 
 
-def test_onnx_export_carries_the_branch(tmp_path):
+def test_a_normalised_branch_ignores_each_channels_gain_and_offset():
+    """scale_branch_norm: the branch sees each search feature map up to its gain and offset, so a
+    domain that rescales the channels (night shrinks their spread) gives the branch the same input."""
+    net = random_net(tiny_config(scale_branch=True, scale_branch_norm=True), seed=2)
+    torch.nn.init.normal_(net.grader.side[-1].weight, std=0.05)  # a trained branch: nonzero output
+    g = net.geometry
+    xf = torch.randn(2, net.cfg.channels[-1], g.search_feat, g.search_feat)
+    gain = torch.rand(1, xf.shape[1], 1, 1) * 0.7 + 0.3
+    offset = torch.randn(1, xf.shape[1], 1, 1)
+    plain = random_net(tiny_config(scale_branch=True), seed=2)
+    torch.nn.init.normal_(plain.grader.side[-1].weight, std=0.05)
+    with torch.no_grad():
+        a, b = net.grader.side(xf), net.grader.side(xf * gain + offset)
+        assert a.abs().max() > 1e-3
+        torch.testing.assert_close(a, b, atol=1e-3, rtol=1e-3)  # up to the norm's eps
+        # without the norm the same change moves the branch's output
+        assert (plain.grader.side(xf) - plain.grader.side(xf * gain + offset)).abs().max() > 1e-2
+    with pytest.raises(TdaError, match="scale_branch_norm needs model.scale_branch"):
+        tiny_config(scale_branch_norm=True)
+
+
+@pytest.mark.parametrize("norm", [False, True])
+def test_onnx_export_carries_the_branch(tmp_path, norm):
     from test_export import assert_onnx_follows_torch
     from tdatrack.export.onnx import export_onnx
 
-    net = random_net(tiny_config(scale_branch=True), seed=5)
+    net = random_net(tiny_config(scale_branch=True, scale_branch_norm=norm), seed=5)
     export_onnx(net, TrackConfig(), tmp_path, fp16=False)
     assert_onnx_follows_torch(net, tmp_path, loc_tol=lambda loc: 1e-5 * max(1.0, np.abs(loc).max()))
 

@@ -420,16 +420,22 @@ def test_bad_training_input(tmp_path):
     with pytest.raises(TdaError, match="pretrained: checkpoint not found"):
         Trainer(tda, device="cpu", progress=False)
     assert load_train_config("tda-tiny").pretrained == load_train_config("baseline-tiny").pretrained != ""
-    # a shipped model's name is a valid start, as for --checkpoint
-    named = Trainer(load_train_config("tda-tiny", [f"out={tmp_path}", "pretrained=baseline-tiny"]), device="cpu",
-                    sets=sets(), progress=False)
+    # a shipped model's name is a valid start, as for --checkpoint; the shipped models have the
+    # scale branch, so a network without it names the keys to set
+    with pytest.raises(TdaError, match="the scale branch differs: set model.scale_branch"):
+        Trainer(load_train_config("tda-tiny", [f"out={tmp_path}", "pretrained=baseline-tiny"]), device="cpu",
+                sets=sets(), progress=False)
+    branch = ["model.scale_branch=true", "model.scale_branch_norm=true"]
+    named = Trainer(load_train_config("tda-tiny", [f"out={tmp_path}", "pretrained=baseline-tiny", *branch]),
+                    device="cpu", sets=sets(), progress=False)
     shipped, _, _ = load_checkpoint(shipped_models()["baseline-tiny"])
     assert torch.equal(named.model.state_dict()["backbone.block3.0.weight"], shipped["backbone.block3.0.weight"])
     # so is another run's training checkpoint (last.pt, checkpoint_eK.pt): its tracker half
     with torch.no_grad():
         named.model.backbone.block3[0].weight.add_(1.0)
     torch.save(named._state(1), tmp_path / "last-of-another-run.pt")
-    cont = Trainer(load_train_config("tda-tiny", [f"out={tmp_path / 'next'}", f"pretrained={tmp_path / 'last-of-another-run.pt'}"]),
+    cont = Trainer(load_train_config("tda-tiny", [f"out={tmp_path / 'next'}", f"pretrained={tmp_path / 'last-of-another-run.pt'}",
+                                                  *branch]),
                    device="cpu", sets=sets(), progress=False)
     assert torch.equal(cont.model.state_dict()["backbone.block3.0.weight"], shipped["backbone.block3.0.weight"] + 1.0)
     assert not load_train_config("day-tiny").da.enabled

@@ -1,5 +1,5 @@
-# The baseline's counterpart of scale-tda.yaml (an experiment, not shipped): the same training
-# from the baseline fine-tune, on day data only (the same number of samples).
+# Stage 3 of the shipped baseline-tiny, the counterpart of scale-tda.yaml: the same training from
+# the baseline fine-tune, on day data only (the same number of samples).
 base: scale-tda.yaml
 pretrained: runs/ablation/Baseline-s123456/model.pt
 data:

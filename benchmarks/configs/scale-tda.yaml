@@ -1,12 +1,15 @@
-# An experiment, not the shipped model (benchmarks/ablation.md, "The scale branch through
-# tdatrack train"): the scale branch (model.scale_branch) added to the TDA fine-tune and trained
-# with the regression tower alone on the frozen network's cached features. Run from the folder
-# that holds data/ and runs/ (benchmarks/make_tiny_models.sh's WORKDIR):
-#   tdatrack train --config benchmarks/configs/scale-tda.yaml pretrained=runs/ablation/TDA-s123456/model.pt
+# Stage 3 of the shipped tda-tiny (benchmarks/make_tiny_models.sh; benchmarks/ablation.md, "The
+# scale branch with normalised search features"): the scale branch (model.scale_branch) added to
+# the TDA fine-tune and trained with the regression tower alone on the frozen network's cached
+# features. Run from the folder that holds data/ and runs/ (make_tiny_models.sh's WORKDIR):
+#   tdatrack train --config benchmarks/configs/scale-tda.yaml
 base: tda-tiny
 pretrained: runs/ablation/TDA-s123456/model.pt  # the TDA fine-tune
 model:
   scale_branch: true
+  # each search feature map normalised over the crop before the branch: without it the branch
+  # reads the domain's feature statistics and loses at night (test24 0.377 -> 0.348)
+  scale_branch_norm: true
 loss:
   # |log w/w_gt| + |log h/h_gt| on the positives, inside loc_weight (3): session 21's scratch
   # training added 3 x this loss to the total

@@ -45,6 +45,14 @@ class ModelConfig:
     # features (held-out R^2 0.58) and not from the correlation (benchmarks/ablation.md). Off in
     # TCTrack and the official weights.
     scale_branch: bool = False
+    # With scale_branch: each search feature map normalised per channel over the crop (instance
+    # norm, no affine) before the branch. Night shrinks the features' spread (a third of the
+    # day's at block1), and the correlation cancels part of that shift; the raw branch does not.
+    scale_branch_norm: bool = False
+
+    def __post_init__(self):
+        if self.scale_branch_norm and not self.scale_branch:
+            raise TdaError("model.scale_branch_norm needs model.scale_branch: true")
 
 
 @dataclass

@@ -421,8 +421,9 @@ def synthetic_calibration(geo, n: int = 24, seed: int = 0):
 
 def verify_export(model: TCTrackNet, out: Path, files: dict, xcorr: str = "matmul") -> dict[str, float]:
     """|ORT - torch| of the float32 graphs on example inputs (init and two steps):
-    largest absolute difference of the raw outputs, largest difference relative to
-    the largest magnitude for the state (random-weight states reach 1e10)."""
+    largest difference of the raw outputs, relative to their largest magnitude where it
+    passes 1 (an untrained regression reaches hundreds), and relative to the largest
+    magnitude for the state (random-weight states reach 1e10)."""
     from .runtime import make_session
 
     z, x0, x1, _ = example_inputs(model, seed=1)
@@ -443,10 +444,12 @@ def verify_export(model: TCTrackNet, out: Path, files: dict, xcorr: str = "matmu
         res = step.run(None, {"x": x.numpy(), **ort_state})
         got = dict(zip(STEP_OUTPUTS, res))
         for k, rk in (("cls", "cls"), ("cen", "cen"), ("loc", "loc"), ("encoder_memory", "memory")):
-            errs[f"step.{k}"] = max(errs.get(f"step.{k}", 0.0), float(np.abs(got[k] - ref[rk].numpy()).max()))
+            r = ref[rk].numpy()  # relative to the magnitude past 1: float32 keeps ~7 digits of a large loc
+            errs[f"step.{k}"] = max(errs.get(f"step.{k}", 0.0),
+                                    float(np.abs(got[k] - r).max() / max(1.0, np.abs(r).max())))
         ort_state = {"zf": ort_state["zf"], "window1": got["next_window1"], "window2": got["next_window2"],
                      "memory": got["next_memory"]}
     worst = max(errs[k] for k in ("step.cls", "step.cen", "step.loc", "step.encoder_memory"))
     if worst > 1e-3:
-        raise TdaError(f"exported graph disagrees with torch: max raw-output difference {worst:.2e}")
+        raise TdaError(f"exported graph disagrees with torch: max raw-output difference {worst:.2e} (relative past 1)")
     return errs

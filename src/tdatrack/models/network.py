@@ -103,7 +103,8 @@ class Grader(nn.Module):
             # a kernel the template's feature size makes the output line up with the correlation's
             # cells; the stride-2 conv then brings it to the score grid as conv2 does
             t = Geometry.from_config(cfg).template_feat
-            self.side = nn.Sequential(nn.Conv2d(cin, d, t, bias=False), nn.BatchNorm2d(d), nn.ReLU(inplace=True),
+            norm = [nn.InstanceNorm2d(cin, affine=False)] if cfg.scale_branch_norm else []
+            self.side = nn.Sequential(*norm, nn.Conv2d(cin, d, t, bias=False), nn.BatchNorm2d(d), nn.ReLU(inplace=True),
                                       nn.Conv2d(d, d, 3, stride=2, padding=1))
         self.transformer = TemporalTransformer(
             d, cfg.nhead, cfg.num_encoder_layers, cfg.num_decoder_layers, cfg.dim_feedforward,
