@@ -419,6 +419,11 @@ def synthetic_calibration(geo, n: int = 24, seed: int = 0):
     return frames, (300.0, 160.0, 40.0, 30.0)
 
 
+def _scaled_error(got: np.ndarray, ref: np.ndarray, floor: float) -> float:
+    """Largest |got - ref| over ref's largest magnitude, that magnitude at least ``floor``."""
+    return float(np.abs(got - ref).max() / max(np.abs(ref).max(), floor))
+
+
 def verify_export(model: TCTrackNet, out: Path, files: dict, xcorr: str = "matmul") -> dict[str, float]:
     """|ORT - torch| of the float32 graphs on example inputs (init and two steps):
     largest difference of the raw outputs, relative to their largest magnitude where it
@@ -435,8 +440,7 @@ def verify_export(model: TCTrackNet, out: Path, files: dict, xcorr: str = "matmu
         zk = template_state(export_net(model, xcorr), st.zf)
     o = init.run(None, {"z": z.numpy(), "x0": x0.numpy()})
     for name, a, b in zip(STATE, o, (zk,) + st.tensors()[1:]):
-        b = b.numpy()
-        errs[f"init.{name}(rel)"] = float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-12))
+        errs[f"init.{name}(rel)"] = _scaled_error(a, b.numpy(), 1e-12)
     ort_state = dict(zip(STATE, o))
     for t, x in enumerate((x1, x0)):
         with torch.inference_mode():
@@ -444,9 +448,8 @@ def verify_export(model: TCTrackNet, out: Path, files: dict, xcorr: str = "matmu
         res = step.run(None, {"x": x.numpy(), **ort_state})
         got = dict(zip(STEP_OUTPUTS, res))
         for k, rk in (("cls", "cls"), ("cen", "cen"), ("loc", "loc"), ("encoder_memory", "memory")):
-            r = ref[rk].numpy()  # relative to the magnitude past 1: float32 keeps ~7 digits of a large loc
-            errs[f"step.{k}"] = max(errs.get(f"step.{k}", 0.0),
-                                    float(np.abs(got[k] - r).max() / max(1.0, np.abs(r).max())))
+            # relative past 1: float32 keeps ~7 digits of a large loc
+            errs[f"step.{k}"] = max(errs.get(f"step.{k}", 0.0), _scaled_error(got[k], ref[rk].numpy(), 1.0))
         ort_state = {"zf": ort_state["zf"], "window1": got["next_window1"], "window2": got["next_window2"],
                      "memory": got["next_memory"]}
     worst = max(errs[k] for k in ("step.cls", "step.cen", "step.loc", "step.encoder_memory"))

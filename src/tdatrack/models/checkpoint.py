@@ -124,7 +124,9 @@ def check_state_dict(expected: dict, got: dict, source: str) -> None:
             parts.append(f"{len(missing)} missing keys (e.g. {missing[0]})")
         if unexpected:
             parts.append(f"{len(unexpected)} unexpected keys (e.g. {unexpected[0]})")
-        if any(k.startswith("grader.side.") for k in missing + unexpected):
+        from .network import SCALE_BRANCH
+
+        if any(k.startswith(SCALE_BRANCH) for k in missing + unexpected):
             parts.append("the scale branch differs: set model.scale_branch and model.scale_branch_norm "
                          "as the checkpoint was trained")
         raise TdaError(f"{source}: weights do not match the TDA-Track network of its config: " + ", ".join(parts))

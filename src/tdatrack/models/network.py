@@ -85,6 +85,10 @@ def _tower(dim: int, n: int) -> list[nn.Module]:
     return layers
 
 
+# parameter-name prefix of the optional scale branch (Grader.side)
+SCALE_BRANCH = "grader.side."
+
+
 class Grader(nn.Module):
     """Correlation adapters, the temporal transformer and the heads (official name: grader)."""
 
@@ -182,7 +186,7 @@ class TCTrackNet(nn.Module):
         """``state`` with the parameters of the branches that start at zero (the scale branch)
         filled in from this network where absent, so a fine-tune can add them to a checkpoint."""
         own = self.state_dict()
-        return {**{k: v for k, v in own.items() if k.startswith("grader.side.")}, **state}
+        return {**{k: v for k, v in own.items() if k.startswith(SCALE_BRANCH)}, **state}
 
     # ------------------------------------------------------------------ pieces
     def template_features(self, z: torch.Tensor) -> torch.Tensor:
