@@ -32,6 +32,11 @@ def register(subparsers) -> None:
     p.add_argument("--sequence", metavar="NAME", help="also plot per-frame centre error and IoU of one sequence")
     p.add_argument("--allow-missing", action="store_true",
                    help="skip missing result files (listed on stderr) instead of failing")
+    p.add_argument("--baseline", metavar="NAME",
+                   help="also compare every other tracker with this one sequence by sequence: mean change, "
+                        "sequences better / worse, bootstrap interval of the mean change")
+    p.add_argument("--margin", type=float, default=0.02,
+                   help="with --baseline: a sequence counts as better or worse past this change (default 0.02)")
     p.set_defaults(func=run)
 
 
@@ -48,6 +53,24 @@ def _trackers(results: Path, wanted: list[str] | None) -> list[str]:
     if not found:
         raise TdaError(f"{results}: no tracker folders (expected RESULTS/<tracker>/<seq>.txt)")
     return found
+
+
+def _compare(results: dict, baseline: str, margin: float) -> dict:
+    """{tracker: {metric: PairedComparison}} of every other tracker against ``baseline``."""
+    from ..evaluation.compare import paired_comparison
+
+    if baseline not in results:
+        raise TdaError(f"--baseline {baseline!r}: no results for it (have: {', '.join(results)})")
+    per = {t: r.per_sequence() for t, r in results.items()}
+    out = {}
+    for t in results:
+        if t == baseline:
+            continue
+        out[t] = {m: paired_comparison({s: v[m] for s, v in per[t].items()},
+                                       {s: v[m] for s, v in per[baseline].items()},
+                                       tracker=t, baseline=baseline, metric=m, margin=margin)
+                  for m in ("success", "precision", "norm_precision")}
+    return out
 
 
 def load_results(results: Path, trackers: list[str], gts: dict, allow_missing: bool = False):
@@ -100,9 +123,15 @@ def run(args) -> int:
     if args.sequence is not None and not (args.plots or args.report):
         raise TdaError("--sequence needs --plots DIR or --report FILE.html to draw into")
 
+    if args.margin < 0:
+        raise TdaError(f"--margin must be >= 0, got {args.margin:g}")
+    wanted = args.trackers
+    if args.baseline and wanted and args.baseline not in wanted:
+        wanted = [*wanted, args.baseline]
     results_dir = Path(args.results)
-    boxes = load_results(results_dir, _trackers(results_dir, args.trackers), gts, args.allow_missing)
+    boxes = load_results(results_dir, _trackers(results_dir, wanted), gts, args.allow_missing)
     results = evaluate(gts, boxes, args.protocol, absent)
+    comparisons = _compare(results, args.baseline, args.margin) if args.baseline else None
 
     if args.json != "-":  # keep stdout pure JSON when it carries the document
         print(f"{len(gts)} sequences, {sum(len(g) for g in gts.values())} frames, protocol {args.protocol}")
@@ -112,8 +141,18 @@ def run(args) -> int:
             if tables:
                 print()
                 print(tables)
+        if comparisons:
+            from ..evaluation.compare import format_comparisons
+
+            print()
+            print(format_comparisons([c["success"] for c in comparisons.values()]))
     if args.json:
-        report.write_json(args.json, report.to_json(results, args.protocol, attributes))
+        doc = report.to_json(results, args.protocol, attributes)
+        if comparisons is not None:
+            doc["comparison"] = {"baseline": args.baseline, "margin": args.margin,
+                                 "trackers": {t: {m: c.to_dict() for m, c in by.items()}
+                                              for t, by in comparisons.items()}}
+        report.write_json(args.json, doc)
     sequence = None
     if args.sequence is not None:
         sequence = (args.sequence, gts[args.sequence],
