@@ -8,8 +8,10 @@ against the plain discriminator); +OM+TC (temporal contexts too, plain
 discriminator); TDA (both, temporal-consistent discriminator). Each row is trained
 with every seed, tested on the night and day renderings of the test scenes with
 `tdatrack test`, scored with `tdatrack eval` (tda protocol); the table (mean and
-spread over seeds, training time) goes to stdout and to WORK/ablation.md (--md
-elsewhere; benchmarks/ablation.md is the curated record, never overwritten by a run).
+spread over seeds, training time) and a paired one (each row's night success scene by
+scene against the Baseline of the same seed, seeds pooled: mean change, scenes better /
+worse, bootstrap interval) go to stdout and to WORK/ablation.md (--md elsewhere;
+benchmarks/ablation.md is the curated record, never overwritten by a run).
 Runs resume: a finished run or result is not redone.
 """
 
@@ -22,6 +24,8 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+from tdatrack.evaluation.compare import paired_comparison
 
 ROWS = {
     "Baseline": ["da.enabled=false"],
@@ -60,9 +64,13 @@ def main():
         raise SystemExit(f"error: --md {md} is the curated record; write the table elsewhere")
     test_name = Path(args.test).resolve().name
     scores: dict[str, dict[str, list[float]]] = {}
+    scenes: dict[str, dict[str, float]] = {}  # row -> {"s<seed>/<seq>": night success}
     times: dict[str, list[float]] = {}
-    def score(name: str, who: list[str], stem: str, into: dict[str, list[float]]) -> None:
-        """`tdatrack test` (resumable) + `eval` of one tracker on the night and day scenes."""
+
+    def score(name: str, who: list[str], stem: str, into: dict[str, list[float]]) -> dict[str, float]:
+        """`tdatrack test` (resumable) + `eval` of one tracker on the night and day scenes;
+        returns the night success per sequence."""
+        night: dict[str, float] = {}
         for domain in ("night", "day"):
             # results are keyed by the test set: sequence names repeat across synth outputs
             res = work / "results" / test_name / domain
@@ -73,6 +81,9 @@ def main():
             r = json.loads(js.read_text())["trackers"][name]
             for m in ("success", "precision", "norm_precision"):
                 into.setdefault(f"{domain}_{m}", []).append(r[m])
+            if domain == "night":
+                night = {q: v["success"] for q, v in r["per_sequence"].items()}
+        return night
 
     source = json.dumps([{"kind": "frames", "root": r} for r in args.train_day])  # JSON is YAML
     rows = [r for r in ALL_ROWS if r in args.rows]
@@ -90,11 +101,14 @@ def main():
                    *(["--resume"] if (out / "last.pt").is_file() else []))
                 (out / "done").write_text(f"{time.time() - t0:.0f}\n")
             times.setdefault(row, []).append(float((out / "done").read_text()))
-            score(tag, ["--checkpoint", str(out / "model.pt")], tag, scores.setdefault(row, {}))
+            night = score(tag, ["--checkpoint", str(out / "model.pt")], tag, scores.setdefault(row, {}))
+            scenes.setdefault(row, {}).update({f"s{seed}/{q}": v for q, v in night.items()})
 
     peers: dict[str, dict[str, list[float]]] = {}
     for p in args.peers:
-        score(p.upper(), ["--tracker", p], p, peers.setdefault(p, {}))
+        night = score(p.upper(), ["--tracker", p], p, peers.setdefault(p, {}))
+        # a peer has no seed: paired with the Baseline of every seed
+        scenes[p.upper()] = {f"s{seed}/{q}": v for seed in args.seeds for q, v in night.items()}
 
     def fmt(v):
         return f"{statistics.mean(v):.3f}" + (f" ± {statistics.pstdev(v):.3f}" if len(v) > 1 else "")
@@ -112,7 +126,13 @@ def main():
         rel = 100 * (s["night_success"][0] / base - 1) if base > 0 else float("nan")
         lines.append(f"| {p.upper()} (OpenCV, for reference) | {fmt(s['night_success'])} | {fmt(s['night_precision'])} | "
                      f"{fmt(s['night_norm_precision'])} | {fmt(s['day_success'])} | {rel:+.1f}% | - |")
-    table = "\n".join(lines)
+    paired = ["| against Baseline (night success per scene, seeds paired) | scenes | mean change | better / worse (> 0.02) | 95 % interval |",
+              "|---|---|---|---|---|"]
+    for row in [*rows[1:], *(p.upper() for p in peers)]:
+        c = paired_comparison(scenes[row], scenes["Baseline"], tracker=row, baseline="Baseline")
+        paired.append(f"| {row} | {c.sequences} | {c.mean_change:+.3f} | {c.better} / {c.worse} | "
+                      f"{c.low:+.3f} … {c.high:+.3f} |")
+    table = "\n".join(lines) + ("\n\n" + "\n".join(paired) if len(paired) > 2 else "")
     print(table)
     cmd = " ".join(sys.argv)
     md.parent.mkdir(parents=True, exist_ok=True)
