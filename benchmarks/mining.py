@@ -42,6 +42,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "src"))
 
 from tdatrack.data.synth import Scene, scene_seed  # noqa: E402
+from tdatrack.evaluation.compare import bootstrap_interval  # noqa: E402
 from tdatrack.evaluation.speed import cpu_model  # noqa: E402
 from tdatrack.mining.association import AssociationConfig, Associator, per_frame_tracks  # noqa: E402
 from tdatrack.mining.detectors import Detections  # noqa: E402
@@ -290,15 +291,11 @@ def main(argv=None):
     speed = ", ".join(f"{k}: {np.mean(v):.0f} frames/s" for k, v in speeds.items())
     dfps = ", ".join(f"{k}: {np.mean(v):.1f} frames/s" for k, v in det_fps.items())
     rec = ", ".join(f"{k} {v:.0%}" for k, v in recall.items())
-    def interval(vs):
-        """95 % bootstrap interval of the mean over scenes: one scene's target lost or kept
-        moves a 40-scene mean by 1-2 points, so the headline is read with its spread."""
-        rng = np.random.default_rng(0)
-        means = np.asarray(vs)[rng.integers(0, len(vs), (10000, len(vs)))].mean(1)
-        return np.percentile(means, [2.5, 97.5])
-
+    # 95 % bootstrap interval of the mean over scenes: one scene's target lost or kept moves a
+    # 40-scene mean by 1-2 points, so the headline is read with its spread
+    intervals = {k: bootstrap_interval(vs) for k, vs in per_target.items()}
     targets = "; ".join(f"{k}: " + ", ".join(f"{v:.1%}" for v in vs) + f" (mean {np.mean(vs):.1%}, 95 % bootstrap "
-                        f"interval {interval(vs)[0]:.1%}–{interval(vs)[1]:.1%}; lowest {min(vs):.1%}; "
+                        f"interval {intervals[k][0]:.1%}–{intervals[k][1]:.1%}; lowest {min(vs):.1%}; "
                         f"{sum(v >= 0.9 for v in vs)} of {len(vs)} scenes at ≥ 90 %, median {np.median(vs):.1%})"
                         for k, vs in per_target.items())
     md = f"""# Mining: trajectory quality on synthetic night videos

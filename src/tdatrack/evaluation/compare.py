@@ -39,6 +39,20 @@ class PairedComparison:
         return asdict(self)
 
 
+def bootstrap_interval(values, level: float = 0.95, resamples: int = 10000, seed: int = 0) -> tuple[float, float]:
+    """Bootstrap interval of the mean of ``values`` (resampled with replacement, seeded)."""
+    v = np.asarray(values, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    means = np.empty(resamples)
+    chunk = max(1, 2_000_000 // len(v))  # bounded memory on large benchmarks
+    for start in range(0, resamples, chunk):
+        n = min(chunk, resamples - start)
+        means[start:start + n] = v[rng.integers(0, len(v), size=(n, len(v)))].mean(axis=1)
+    tail = (1.0 - level) / 2 * 100
+    low, high = np.percentile(means, [tail, 100 - tail])
+    return float(low), float(high)
+
+
 def paired_comparison(scores: Mapping[str, float], baseline_scores: Mapping[str, float], *,
                       tracker: str = "tracker", baseline: str = "baseline", metric: str = "success",
                       margin: float = 0.02, level: float = 0.95, resamples: int = 10000,
@@ -58,17 +72,10 @@ def paired_comparison(scores: Mapping[str, float], baseline_scores: Mapping[str,
     a = np.array([scores[s] for s in names], dtype=np.float64)
     b = np.array([baseline_scores[s] for s in names], dtype=np.float64)
     d = a - b
-    rng = np.random.default_rng(seed)
-    means = np.empty(resamples)
-    chunk = max(1, 2_000_000 // len(d))  # bounded memory on large benchmarks
-    for start in range(0, resamples, chunk):
-        n = min(chunk, resamples - start)
-        means[start:start + n] = d[rng.integers(0, len(d), size=(n, len(d)))].mean(axis=1)
-    tail = (1.0 - level) / 2 * 100
-    low, high = np.percentile(means, [tail, 100 - tail])
+    low, high = bootstrap_interval(d, level, resamples, seed)
     return PairedComparison(tracker, baseline, metric, len(d), float(a.mean()), float(b.mean()),
                             float(d.mean()), int((d > margin).sum()), int((d < -margin).sum()), float(margin),
-                            float(low), float(high), float(level))
+                            low, high, float(level))
 
 
 def format_comparisons(rows: list[PairedComparison]) -> str:
