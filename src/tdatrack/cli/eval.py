@@ -37,6 +37,14 @@ def register(subparsers) -> None:
                         "sequences better / worse, bootstrap interval of the mean change")
     p.add_argument("--margin", type=float, default=0.02,
                    help="with --baseline: a sequence counts as better or worse past this change (default 0.02)")
+    p.add_argument("--robustness", action="store_true",
+                   help="also tell losing the target from fitting it loosely: the frames lost, accuracy when "
+                        "not lost, failures, recoveries, targets lost for good and when")
+    p.add_argument("--lost-iou", type=float, default=0.0, metavar="IOU",
+                   help="with --robustness: a frame is lost at this IoU or below (default 0: no overlap)")
+    p.add_argument("--persist", type=int, default=10, metavar="FRAMES",
+                   help="with --robustness: lost (or back on the target) this many frames in a row is a failure "
+                        "(or a recovery); default 10")
     p.set_defaults(func=run)
 
 
@@ -125,6 +133,10 @@ def run(args) -> int:
 
     if args.margin < 0:
         raise TdaError(f"--margin must be >= 0, got {args.margin:g}")
+    if not 0.0 <= args.lost_iou < 1.0:
+        raise TdaError(f"--lost-iou must lie in [0, 1), got {args.lost_iou:g}")
+    if args.persist < 1:
+        raise TdaError(f"--persist must be at least 1 frame, got {args.persist}")
     wanted = args.trackers
     if args.baseline and wanted and args.baseline not in wanted:
         wanted = [*wanted, args.baseline]
@@ -132,6 +144,12 @@ def run(args) -> int:
     boxes = load_results(results_dir, _trackers(results_dir, wanted), gts, args.allow_missing)
     results = evaluate(gts, boxes, args.protocol, absent)
     comparisons = _compare(results, args.baseline, args.margin) if args.baseline else None
+    robust = None
+    if args.robustness:
+        from ..evaluation.robustness import robustness
+
+        robust = {t: robustness(gts, b, tracker=t, lost_iou=args.lost_iou, persist=args.persist, absent=absent)
+                  for t, b in boxes.items()}
 
     if args.json != "-":  # keep stdout pure JSON when it carries the document
         print(f"{len(gts)} sequences, {sum(len(g) for g in gts.values())} frames, protocol {args.protocol}")
@@ -146,12 +164,20 @@ def run(args) -> int:
 
             print()
             print(format_comparisons([c["success"] for c in comparisons.values()]))
+        if robust:
+            from ..evaluation.robustness import format_robustness
+
+            print()
+            print(format_robustness(list(robust.values())))
     if args.json:
         doc = report.to_json(results, args.protocol, attributes)
         if comparisons is not None:
             doc["comparison"] = {"baseline": args.baseline, "margin": args.margin,
                                  "trackers": {t: {m: c.to_dict() for m, c in by.items()}
                                               for t, by in comparisons.items()}}
+        if robust is not None:
+            doc["robustness"] = report.clean_json({"lost_iou": args.lost_iou, "persist": args.persist,
+                                                   "trackers": {t: r.to_dict() for t, r in robust.items()}})
         report.write_json(args.json, doc)
     sequence = None
     if args.sequence is not None:
@@ -164,7 +190,8 @@ def run(args) -> int:
         if args.json != "-":
             print(f"wrote {len(written)} plot files to {args.plots}")
     if args.report:
-        report.atomic_write_text(args.report, report.html_report(results, args.protocol, attributes, sequence))
+        report.atomic_write_text(args.report, report.html_report(results, args.protocol, attributes, sequence,
+                                                                    robustness=robust))
         if args.json != "-":
             print(f"wrote {args.report}")
     return 0

@@ -66,14 +66,14 @@ def format_attribute_tables(results: Mapping[str, TrackerResult], attributes) ->
 # ----------------------------------------------------------------------------- JSON
 
 
-def _clean(value):
+def clean_json(value):
     """Strict JSON: NaN/inf become null."""
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
+        return {k: clean_json(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
+        return [clean_json(v) for v in value]
     return value
 
 
@@ -84,7 +84,7 @@ def to_json(results: Mapping[str, TrackerResult], protocol: str, attributes=None
         entry["per_sequence"] = r.per_sequence()
         entry["attributes"] = attribute_breakdown(r, attributes or {})
         trackers[name] = entry
-    return _clean({"protocol": protocol, "trackers": trackers})
+    return clean_json({"protocol": protocol, "trackers": trackers})
 
 
 def write_json(target: str, document: dict) -> None:
@@ -216,14 +216,31 @@ def _html_table(results, subset=None) -> str:
     return "".join(out)
 
 
+def _html_robustness(rows) -> str:
+    r0 = rows[0]
+    out = [f"<p>Lost: IoU &le; {r0.lost_iou:g}; a failure is {r0.persist} lost frames in a row, a recovery "
+           f"{r0.persist} frames back on the target; accuracy is the mean IoU when not lost.</p>",
+           "<table><tr><th>Tracker</th><th>Lost frames</th><th>Accuracy</th><th>Failures</th>"
+           "<th>Recovered</th><th>Lost for good</th><th>Median onset</th></tr>"]
+    for r in rows:
+        s = r.summary()
+        onset = "&ndash;" if not np.isfinite(s["median_onset"]) else f"{s['median_onset']:g}"
+        out.append(f"<tr><td>{html.escape(r.tracker)}</td><td>{s['lost_fraction']:.1%}</td>"
+                   f"<td>{s['accuracy']:.3f}</td><td>{s['failures']}</td><td>{s['recoveries']}</td>"
+                   f"<td>{s['lost_for_good']} / {s['sequences']}</td><td>{onset}</td></tr>")
+    out.append("</table>")
+    return "".join(out)
+
+
 def _img(fig) -> str:
     return f'<img alt="plot" src="data:image/png;base64,{base64.b64encode(_png(fig)).decode()}">'
 
 
 def html_report(results: Mapping[str, TrackerResult], protocol: str, attributes=None,
                 sequence: tuple[str, np.ndarray, Mapping[str, np.ndarray]] | None = None,
-                title: str = "tdatrack evaluation") -> str:
-    """A self-contained page: tables and plots (base64 PNG) overall and per attribute."""
+                title: str = "tdatrack evaluation", robustness=None) -> str:
+    """A self-contained page: tables and plots (base64 PNG) overall and per attribute;
+    ``robustness`` ({tracker: evaluation.robustness.Robustness}) adds its table."""
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>",
              "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;margin:1em 0}"
              "td,th{border:1px solid #bbb;padding:4px 10px;text-align:right}td:first-child,th:first-child"
@@ -231,6 +248,8 @@ def html_report(results: Mapping[str, TrackerResult], protocol: str, attributes=
              f"<h1>{html.escape(title)}</h1><p>Protocol: <b>{html.escape(protocol)}</b>; "
              f"{len(results)} trackers.</p>", "<h2>All sequences</h2>", _html_table(results)]
     parts += [_img(fig) for _, fig in curve_figures(results)]
+    if robustness:
+        parts += ["<h2>Robustness</h2>", _html_robustness(list(robustness.values()))]
     first = next(iter(results.values()), None)
     if first is not None and attributes:
         for attr, subset in attribute_subsets(attributes, first.sequences).items():
