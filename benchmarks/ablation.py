@@ -77,10 +77,14 @@ def main():
             sh("test", *who, "--name", name, "--root", f"{args.test}/{domain}", "--out", str(res))
             js = work / f"{stem}-{test_name}-{domain}.json"
             sh("eval", "--root", f"{args.test}/{domain}", "--results", str(res), "--trackers", name,
-               "--json", str(js))
-            r = json.loads(js.read_text())["trackers"][name]
+               "--json", str(js), "--robustness")
+            doc = json.loads(js.read_text())
+            r = doc["trackers"][name]
             for m in ("success", "precision", "norm_precision"):
                 into.setdefault(f"{domain}_{m}", []).append(r[m])
+            rob = doc["robustness"]["trackers"][name]  # losing the target vs fitting it loosely
+            for m in ("lost_fraction", "accuracy"):
+                into.setdefault(f"{domain}_{m}", []).append(float("nan") if rob[m] is None else rob[m])
             if domain == "night":
                 night = {q: v["success"] for q, v in r["per_sequence"].items()}
         return night
@@ -114,18 +118,21 @@ def main():
         return f"{statistics.mean(v):.3f}" + (f" ± {statistics.pstdev(v):.3f}" if len(v) > 1 else "")
 
     base = statistics.mean(scores["Baseline"]["night_success"])
-    lines = ["| row | night success | night prec@20 | night norm. prec | day success | vs baseline (night success) | train time |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| row | night success | night prec@20 | night norm. prec | night frames lost | night accuracy | "
+             "day success | vs baseline (night success) | train time |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
         s = scores[row]
         rel = 100 * (statistics.mean(s["night_success"]) / base - 1) if base > 0 else float("nan")
         lines.append(f"| {row} | {fmt(s['night_success'])} | {fmt(s['night_precision'])} | "
-                     f"{fmt(s['night_norm_precision'])} | {fmt(s['day_success'])} | {rel:+.1f}% | "
+                     f"{fmt(s['night_norm_precision'])} | {fmt(s['night_lost_fraction'])} | "
+                     f"{fmt(s['night_accuracy'])} | {fmt(s['day_success'])} | {rel:+.1f}% | "
                      f"{statistics.mean(times[row]) / 60:.0f} min |")
     for p, s in peers.items():
         rel = 100 * (s["night_success"][0] / base - 1) if base > 0 else float("nan")
         lines.append(f"| {p.upper()} (OpenCV, for reference) | {fmt(s['night_success'])} | {fmt(s['night_precision'])} | "
-                     f"{fmt(s['night_norm_precision'])} | {fmt(s['day_success'])} | {rel:+.1f}% | - |")
+                     f"{fmt(s['night_norm_precision'])} | {fmt(s['night_lost_fraction'])} | "
+                     f"{fmt(s['night_accuracy'])} | {fmt(s['day_success'])} | {rel:+.1f}% | - |")
     paired = ["| against Baseline (night success per scene, seeds paired) | scenes | mean change | better / worse (> 0.02) | 95 % interval |",
               "|---|---|---|---|---|"]
     for row in [*rows[1:], *(p.upper() for p in peers)]:
