@@ -205,3 +205,17 @@ def test_class_activation_map_of_the_shipped_model_sits_on_the_target(tmp_path):
     assert min(masses) > 0.4 and np.mean(masses) > 0.6, masses
     with pytest.raises(ValueError, match="CAM method"):
         explain_step(trk.model, before, x, method="cam++")
+
+
+def test_a_lost_box_is_drawn_red():
+    from types import SimpleNamespace
+
+    from tdatrack.cli.track import _draw
+    from tdatrack.config import TrackConfig
+
+    frame = np.zeros((60, 80, 3), np.uint8)
+    tracker = SimpleNamespace(config=TrackConfig(lost_score=0.4))
+    assert _draw(frame, (10, 20, 30, 20), 0.3, tracker)[40, 25].tolist() == [0, 0, 255]  # bottom edge, BGR
+    assert _draw(frame, (10, 20, 30, 20), 0.9, tracker)[40, 25].tolist() == [0, 255, 0]
+    assert _draw(frame, (10, 20, 30, 20), 0.0, SimpleNamespace())[40, 25].tolist() == [0, 255, 0]  # a peer
+    assert frame.max() == 0  # drawn on a copy

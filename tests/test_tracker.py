@@ -184,3 +184,26 @@ def test_same_seed_same_result():
         return [trk.track(f) for f in frames[1:]]
 
     assert run() == run()
+
+
+@pytest.mark.parametrize("lost_score", [0.0, 0.4, 1.0])
+def test_update_is_track_with_opencvs_ok_flag(lost_score):
+    frames = [np.random.default_rng(i).integers(0, 40, (90, 120, 3), dtype=np.uint8) for i in range(4)]
+    ref = Tracker(random_net(tiny_config(), seed=3), TrackConfig(), device="cpu")
+    trk = Tracker(random_net(tiny_config(), seed=3), TrackConfig(lost_score=lost_score), device="cpu")
+    ref.init(frames[0], (50, 30, 20, 25))
+    trk.init(frames[0], (50, 30, 20, 25))
+    for f in frames[1:]:
+        box, score = ref.track(f)
+        ok, box2 = trk.update(f)
+        assert box2 == box  # the same step: the flag changes nothing
+        assert ok is (score >= lost_score)
+    if lost_score == 0.0:
+        assert ok is True
+    if lost_score == 1.0:
+        assert ok is False  # a score is a mean of two probabilities, under 1
+
+
+def test_lost_score_outside_0_1_is_an_error():
+    with pytest.raises(TdaError, match="lost_score"):
+        TrackConfig(lost_score=1.5)

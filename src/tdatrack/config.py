@@ -82,6 +82,11 @@ class TrackConfig:
     # its best penalised score beats the moved one's by this margin (a camera that follows its
     # target moves the background, not the target). None: the camera's motion always applies.
     camera_motion_check: float | None = 0.05
+    # Below this score `Tracker.update` reports the target as lost (OpenCV's ok flag) and
+    # `track` draws the box red; the box itself is unchanged. tda-tiny at night: 75-95 % of
+    # the frames under 0.4 have lost the target, but they are 8-24 % of the lost frames (on a
+    # distractor the score stays high; benchmarks/ablation.md).
+    lost_score: float = 0.4
 
     def __post_init__(self):
         for f in dataclasses.fields(self):  # `--set key=value` reaches here without the YAML coercion
@@ -100,6 +105,8 @@ class TrackConfig:
             if self.camera_motion not in (0, 1):
                 raise TdaError(f"track.camera_motion must be true or false, got {self.camera_motion!r}")
             self.camera_motion = bool(self.camera_motion)
+        if not 0.0 <= self.lost_score <= 1.0:
+            raise TdaError(f"track.lost_score must be in [0, 1], got {self.lost_score!r}")
         if self.camera_motion_check is not None and not self.camera_motion_check >= 0.0:
             raise TdaError(f"track.camera_motion_check must be >= 0 or null, got {self.camera_motion_check!r}")
 

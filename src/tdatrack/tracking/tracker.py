@@ -171,6 +171,13 @@ class Tracker:
             self.camera = CameraMotion()
             self.camera.reset(image)
 
+    def update(self, image: np.ndarray) -> tuple[bool, tuple[float, float, float, float]]:
+        """OpenCV's ``ok, box = tracker.update(frame)``: :meth:`track`, with ``ok`` False when
+        the score is under ``track.lost_score`` (a low score nearly always means a lost
+        target; a high one does not prove the target is kept)."""
+        box, score = self.track(image)
+        return bool(score >= self.config.lost_score), box
+
     @torch.inference_mode()
     def track(self, image: np.ndarray) -> tuple[tuple[float, float, float, float], float]:
         if self.state is None:
