@@ -210,8 +210,12 @@ def test_class_activation_map_of_the_shipped_model_sits_on_the_target(tmp_path):
 def test_a_lost_box_is_drawn_red():
     from types import SimpleNamespace
 
-    from tdatrack.cli.track import _draw
+    from tdatrack.cli.track import _lost_score
     from tdatrack.config import TrackConfig
+    from tdatrack.tracking.draw import draw_tracked
+
+    def _draw(frame, box, score, tracker):
+        return draw_tracked(frame, box, score, _lost_score(tracker))
 
     frame = np.zeros((60, 80, 3), np.uint8)
     tracker = SimpleNamespace(config=TrackConfig(lost_score=0.4))

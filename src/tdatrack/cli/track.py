@@ -70,7 +70,7 @@ def run(args) -> int:
 
     from ..data.video import FrameSource
     from ..models.checkpoint import atomic_write
-    from ..tracking.draw import VideoSink, draw_text
+    from ..tracking.draw import VideoSink, draw_text, draw_tracked
 
     if args.init is None and not args.show:
         raise TdaError("give --init x,y,w,h (or --show to draw the box)")
@@ -95,6 +95,7 @@ def run(args) -> int:
         return _run_realtime(args, source, tracker, init)
 
     boxes: list[tuple[float, ...]] = []
+    lost_score = _lost_score(tracker)
     sink = None
     total = len(source) or None
     if args.max_frames:
@@ -117,7 +118,7 @@ def run(args) -> int:
                 times.append(time.perf_counter() - t0)
             boxes.append(tuple(box))
             if args.save_video or args.show:
-                canvas = _draw(frame, box, score, tracker)
+                canvas = draw_tracked(frame, box, score, lost_score)
                 if times:
                     draw_text(canvas, f"#{i + 1}  {1.0 / max(times[-1], 1e-9):.1f} FPS")
                 if args.save_video:
@@ -169,13 +170,14 @@ def _run_realtime(args, source, tracker, init) -> int:
 
     from ..evaluation.realtime import pair_latest
     from ..models.checkpoint import atomic_write
-    from ..tracking.draw import VideoSink, draw_text
+    from ..tracking.draw import VideoSink, draw_text, draw_tracked
     from ..tracking.stream import LatestFrameReader
 
     pace = None if args.camera is not None else (args.fps or source.fps or 30.0)
     reader = LatestFrameReader(source, fps=pace)
     done_at: list[float] = []  # completion time of each result
     results: list[tuple[float, ...]] = []
+    lost_score = _lost_score(tracker)
     latencies: list[float] = []
     sink = None
     ok = False
@@ -201,7 +203,7 @@ def _run_realtime(args, source, tracker, init) -> int:
             if len(results) > 1:
                 latencies.append(latency)
             if args.save_video or args.show:
-                canvas = _draw(frame, box, score, tracker)
+                canvas = draw_tracked(frame, box, score, lost_score)
                 draw_text(canvas, f"#{item.index + 1}  latency {1000 * latency:.0f} ms  dropped {reader.dropped}")
                 if args.save_video:
                     if sink is None:
@@ -229,10 +231,7 @@ def _run_realtime(args, source, tracker, init) -> int:
     return 0
 
 
-def _draw(frame, box, score: float, tracker):
-    """The frame with the box: red and marked when the score says the target is lost."""
-    from ..tracking.draw import draw_box
 
-    lost = score < getattr(getattr(tracker, "config", None), "lost_score", 0.0)
-    return draw_box(frame.copy(), box, color=(0, 0, 255) if lost else (0, 255, 0),
-                    label=f"{score:.2f}{' lost?' if lost else ''}")
+def _lost_score(tracker) -> float:
+    """The score under which the box is drawn as lost (0: never, for trackers without one)."""
+    return getattr(getattr(tracker, "config", None), "lost_score", 0.0)

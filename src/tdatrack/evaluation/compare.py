@@ -80,15 +80,14 @@ def paired_comparison(scores: Mapping[str, float], baseline_scores: Mapping[str,
 
 def format_comparisons(rows: list[PairedComparison]) -> str:
     """A plain-text table of comparisons against one baseline."""
+    from .report import text_table
+
     if not rows:
         return ""
     r0 = rows[0]
     head = (f"paired against {r0.baseline} ({r0.metric} per sequence; better / worse: by more than "
             f"{r0.margin:g}; {r0.level:.0%} bootstrap interval of the mean change)")
-    width = max(len("tracker"), *(len(r.tracker) for r in rows))
-    lines = [head, f"{'tracker':<{width}}  {'seqs':>4}  {r0.metric:>8}  {'baseline':>8}  {'change':>7}  "
-                   f"{'better':>6}  {'worse':>5}  interval"]
-    for r in rows:
-        lines.append(f"{r.tracker:<{width}}  {r.sequences:>4}  {r.value:>8.3f}  {r.baseline_value:>8.3f}  "
-                     f"{r.mean_change:>+7.3f}  {r.better:>6}  {r.worse:>5}  {r.low:+.3f} .. {r.high:+.3f}")
-    return "\n".join(lines)
+    cells = [(r.tracker, r.sequences, f"{r.value:.3f}", f"{r.baseline_value:.3f}", f"{r.mean_change:+.3f}",
+              r.better, r.worse, f"{r.low:+.3f} .. {r.high:+.3f}") for r in rows]
+    return text_table(("tracker", "seqs", r0.metric, "baseline", "change", "better", "worse", "interval"),
+                      cells, title=head)

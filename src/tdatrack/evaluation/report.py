@@ -51,6 +51,15 @@ def format_table(results: Mapping[str, TrackerResult], title: str | None = None,
     return "\n".join(lines)
 
 
+def text_table(header, rows, title: str | None = None) -> str:
+    """Aligned plain text of already formatted cells: the first column left, the others right."""
+    lines = [tuple(str(c) for c in r) for r in (header, *rows)]
+    widths = [max(len(r[i]) for r in lines) for i in range(len(header))]
+    out = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
+           for r in lines]
+    return "\n".join(([title] if title else []) + out)
+
+
 def format_attribute_tables(results: Mapping[str, TrackerResult], attributes) -> str:
     blocks = []
     any_result = next(iter(results.values()), None)
@@ -202,34 +211,20 @@ def write_sequence_plots(name, gt, preds, out_dir) -> list[Path]:
 # ----------------------------------------------------------------------------- HTML
 
 
+def html_table(header, rows) -> str:
+    """An HTML table of already formatted cells (escaped here)."""
+    def row(cells, tag):
+        return "<tr>" + "".join(f"<{tag}>{html.escape(str(c))}</{tag}>" for c in cells) + "</tr>"
+    return "<table>" + row(header, "th") + "".join(row(r, "td") for r in rows) + "</table>"
+
+
 def _html_table(results, subset=None) -> str:
-    rows = _sorted(results, subset)
     protocol = next(iter(results.values())).protocol if results else "tda"
     np_label = "Norm. precision (AUC)" if protocol == "got10k" else "Norm. precision @0.20"
-    out = [f"<table><tr><th>Tracker</th><th>Success (AUC)</th><th>Precision @20px</th>"
-           f"<th>{np_label}</th><th>Sequences</th></tr>"]
-    for name, s in rows:
-        n = len(subset) if subset is not None else len(results[name].sequences)
-        out.append(f"<tr><td>{html.escape(name)}</td><td>{s['success']:.3f}</td><td>{s['precision']:.3f}</td>"
-                   f"<td>{s['norm_precision']:.3f}</td><td>{n}</td></tr>")
-    out.append("</table>")
-    return "".join(out)
-
-
-def _html_robustness(rows) -> str:
-    r0 = rows[0]
-    out = [f"<p>Lost: IoU &le; {r0.lost_iou:g}; a failure is {r0.persist} lost frames in a row, a recovery "
-           f"{r0.persist} frames back on the target; accuracy is the mean IoU when not lost.</p>",
-           "<table><tr><th>Tracker</th><th>Lost frames</th><th>Accuracy</th><th>Failures</th>"
-           "<th>Recovered</th><th>Lost for good</th><th>Median onset</th></tr>"]
-    for r in rows:
-        s = r.summary()
-        onset = "&ndash;" if not np.isfinite(s["median_onset"]) else f"{s['median_onset']:g}"
-        out.append(f"<tr><td>{html.escape(r.tracker)}</td><td>{s['lost_fraction']:.1%}</td>"
-                   f"<td>{s['accuracy']:.3f}</td><td>{s['failures']}</td><td>{s['recoveries']}</td>"
-                   f"<td>{s['lost_for_good']} / {s['sequences']}</td><td>{onset}</td></tr>")
-    out.append("</table>")
-    return "".join(out)
+    rows = [(name, f"{s['success']:.3f}", f"{s['precision']:.3f}", f"{s['norm_precision']:.3f}",
+             len(subset) if subset is not None else len(results[name].sequences))
+            for name, s in _sorted(results, subset)]
+    return html_table(("Tracker", "Success (AUC)", "Precision @20px", np_label, "Sequences"), rows)
 
 
 def _img(fig) -> str:
@@ -249,7 +244,10 @@ def html_report(results: Mapping[str, TrackerResult], protocol: str, attributes=
              f"{len(results)} trackers.</p>", "<h2>All sequences</h2>", _html_table(results)]
     parts += [_img(fig) for _, fig in curve_figures(results)]
     if robustness:
-        parts += ["<h2>Robustness</h2>", _html_robustness(list(robustness.values()))]
+        from .robustness import legend, table_rows
+
+        rows = list(robustness.values())
+        parts += ["<h2>Robustness</h2>", f"<p>{html.escape(legend(rows[0]))}</p>", html_table(*table_rows(rows))]
     first = next(iter(results.values()), None)
     if first is not None and attributes:
         for attr, subset in attribute_subsets(attributes, first.sequences).items():

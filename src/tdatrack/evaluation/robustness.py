@@ -165,20 +165,28 @@ def robustness(gts: Mapping[str, np.ndarray], preds: Mapping[str, np.ndarray], *
     return Robustness(tracker, float(lost_iou), int(persist), per)
 
 
-def format_robustness(rows: Seq[Robustness]) -> str:
-    """A plain-text table, one tracker a line."""
-    if not rows:
-        return ""
-    r0 = rows[0]
-    head = (f"robustness (lost: IoU <= {r0.lost_iou:g}; a failure: {r0.persist} lost frames in a row, "
-            f"recovered after {r0.persist} frames on the target; accuracy: mean IoU when not lost)")
-    width = max(len("tracker"), *(len(r.tracker) for r in rows))
-    lines = [head, f"{'tracker':<{width}}  {'lost':>6}  {'accuracy':>8}  {'failures':>8}  {'recovered':>9}  "
-                   f"{'lost for good':>13}  median onset"]
+def legend(r: Robustness) -> str:
+    """What the columns of :func:`table_rows` mean, at ``r``'s thresholds."""
+    return (f"lost: IoU <= {r.lost_iou:g}; a failure: {r.persist} lost frames in a row, recovered after "
+            f"{r.persist} frames on the target; accuracy: mean IoU when not lost")
+
+
+def table_rows(rows: Seq[Robustness]) -> tuple[tuple[str, ...], list[tuple[str, ...]]]:
+    """(header, formatted cells per tracker): the one layout of the text and HTML tables."""
+    header = ("tracker", "lost", "accuracy", "failures", "recovered", "lost for good", "median onset")
+    cells = []
     for r in rows:
         s = r.summary()
         onset = "-" if not np.isfinite(s["median_onset"]) else f"frame {s['median_onset']:g}"
-        lines.append(f"{r.tracker:<{width}}  {s['lost_fraction']:>6.1%}  {s['accuracy']:>8.3f}  "
-                     f"{s['failures']:>8}  {s['recoveries']:>9}  {s['lost_for_good']:>6} / {s['sequences']:<4}  "
-                     f"{onset}")
-    return "\n".join(lines)
+        cells.append((r.tracker, f"{s['lost_fraction']:.1%}", f"{s['accuracy']:.3f}", str(s["failures"]),
+                      str(s["recoveries"]), f"{s['lost_for_good']} / {s['sequences']}", onset))
+    return header, cells
+
+
+def format_robustness(rows: Seq[Robustness]) -> str:
+    """A plain-text table, one tracker a line."""
+    from .report import text_table
+
+    if not rows:
+        return ""
+    return text_table(*table_rows(rows), title=f"robustness ({legend(rows[0])})")

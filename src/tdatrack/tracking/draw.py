@@ -22,6 +22,13 @@ def draw_box(image: np.ndarray, box, color=(0, 255, 0), label: str | None = None
     return image
 
 
+def draw_tracked(image: np.ndarray, box, score: float, lost_score: float = 0.0) -> np.ndarray:
+    """A copy of ``image`` with a tracker's box and score: red and marked under ``lost_score``."""
+    lost = score < lost_score
+    return draw_box(image.copy(), box, color=(0, 0, 255) if lost else (0, 255, 0),
+                    label=f"{score:.2f}{' lost?' if lost else ''}")
+
+
 def draw_text(image: np.ndarray, text: str, org=(8, 22), color=(255, 255, 255)) -> np.ndarray:
     scale = max(0.5, image.shape[0] / 800)
     cv2.putText(image, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
