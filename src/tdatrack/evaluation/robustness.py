@@ -8,7 +8,10 @@ accuracy / robustness pair, but on one-pass results (no re-initialisation):
 
 * a frame is **lost** when the box's IoU with the target is at most ``lost_iou``
   (default 0: no overlap at all);
-* **accuracy** is the mean IoU over the frames that are not lost;
+* **accuracy** is the mean IoU over the frames that are not lost, and the **fit errors**
+  split it: on those frames, the mean centre offset along x and y in units of the target's
+  width and height (|Δcx| / w, |Δcy| / h), and the mean |log| of the box's area and aspect
+  ratio over the target's. A loose box is then an off-centre one or a wrongly sized one;
 * a **failure** starts where the tracker is lost on ``persist`` consecutive frames
   (default 10), and it **recovers** when it then overlaps the target again on ``persist``
   consecutive frames; a box that only crosses the target for a few frames, or misses it
@@ -43,6 +46,12 @@ class SequenceRobustness:
     failures: tuple[int, ...]  # first frame of each failure
     recoveries: int  # failures followed by persist frames on the target
     lost_from: int | None  # onset of the failure never recovered from, None when the target is kept
+    # on the frames not lost (NaN when every frame is lost): mean |dcx| / w, |dcy| / h, |log area
+    # ratio|, |log aspect-ratio ratio| of the box against the target
+    centre_x: float = float("nan")
+    centre_y: float = float("nan")
+    log_area: float = float("nan")
+    log_ratio: float = float("nan")
 
     @property
     def lost_fraction(self) -> float:
@@ -77,6 +86,26 @@ class Robustness:
         v = [s.accuracy for s in self._scored() if np.isfinite(s.accuracy)]
         return float(np.mean(v)) if v else float("nan")
 
+    def _fit(self, name: str) -> float:
+        v = [getattr(s, name) for s in self._scored() if np.isfinite(getattr(s, name))]
+        return float(np.mean(v)) if v else float("nan")
+
+    @property
+    def centre_x(self) -> float:
+        return self._fit("centre_x")
+
+    @property
+    def centre_y(self) -> float:
+        return self._fit("centre_y")
+
+    @property
+    def log_area(self) -> float:
+        return self._fit("log_area")
+
+    @property
+    def log_ratio(self) -> float:
+        return self._fit("log_ratio")
+
     @property
     def failures(self) -> int:
         return sum(len(s.failures) for s in self.sequences.values())
@@ -98,6 +127,8 @@ class Robustness:
     def summary(self) -> dict:
         n = len(self._scored())
         return {"sequences": n, "lost_fraction": self.lost_fraction, "accuracy": self.accuracy,
+                "centre_x": self.centre_x, "centre_y": self.centre_y, "log_area": self.log_area,
+                "log_ratio": self.log_ratio,
                 "failures": self.failures, "failures_per_sequence": self.failures / n if n else float("nan"),
                 "recoveries": self.recoveries, "lost_for_good": self.lost_for_good,
                 "median_onset": self.median_onset}
@@ -133,6 +164,7 @@ def sequence_robustness(gt: np.ndarray, pred: np.ndarray, *, lost_iou: float = 0
     lost = iou <= lost_iou
     kept = iou[~lost]
     accuracy = float(kept.mean()) if len(kept) else float("nan")
+    fit = _fit_errors(gt[frames][~lost], pred[frames][~lost])
 
     # runs of equal state over the frames with a target: (state, first position, length)
     edges = np.flatnonzero(np.diff(lost.astype(np.int8))) + 1
@@ -149,7 +181,18 @@ def sequence_robustness(gt: np.ndarray, pred: np.ndarray, *, lost_iou: float = 0
             recoveries += 1
             down = False
     return SequenceRobustness(len(frames), int(lost.sum()), accuracy, tuple(failures), recoveries,
-                              failures[-1] if down else None)
+                              failures[-1] if down else None, *fit)
+
+
+def _fit_errors(gt: np.ndarray, pred: np.ndarray) -> tuple[float, float, float, float]:
+    """Mean |dcx| / w, |dcy| / h, |log area ratio|, |log aspect-ratio ratio| of overlapping boxes."""
+    if not len(gt):
+        return (float("nan"),) * 4
+    # overlapping boxes have w, h > 0, so the logs are finite
+    dx = np.abs(pred[:, 0] + pred[:, 2] / 2 - gt[:, 0] - gt[:, 2] / 2) / gt[:, 2]
+    dy = np.abs(pred[:, 1] + pred[:, 3] / 2 - gt[:, 1] - gt[:, 3] / 2) / gt[:, 3]
+    lw, lh = np.log(pred[:, 2] / gt[:, 2]), np.log(pred[:, 3] / gt[:, 3])
+    return float(dx.mean()), float(dy.mean()), float(np.abs(lw + lh).mean()), float(np.abs(lw - lh).mean())
 
 
 def robustness(gts: Mapping[str, np.ndarray], preds: Mapping[str, np.ndarray], *, tracker: str = "tracker",
@@ -168,17 +211,21 @@ def robustness(gts: Mapping[str, np.ndarray], preds: Mapping[str, np.ndarray], *
 def legend(r: Robustness) -> str:
     """What the columns of :func:`table_rows` mean, at ``r``'s thresholds."""
     return (f"lost: IoU <= {r.lost_iou:g}; a failure: {r.persist} lost frames in a row, recovered after "
-            f"{r.persist} frames on the target; accuracy: mean IoU when not lost")
+            f"{r.persist} frames on the target; accuracy: mean IoU when not lost, and then the centre "
+            f"offset in target widths / heights and the |log| of the area / aspect ratio over the target's")
 
 
 def table_rows(rows: Seq[Robustness]) -> tuple[tuple[str, ...], list[tuple[str, ...]]]:
     """(header, formatted cells per tracker): the one layout of the text and HTML tables."""
-    header = ("tracker", "lost", "accuracy", "failures", "recovered", "lost for good", "median onset")
+    header = ("tracker", "lost", "accuracy", "centre x / y", "log area / ratio", "failures", "recovered",
+              "lost for good", "median onset")
     cells = []
     for r in rows:
         s = r.summary()
         onset = "-" if not np.isfinite(s["median_onset"]) else f"frame {s['median_onset']:g}"
-        cells.append((r.tracker, f"{s['lost_fraction']:.1%}", f"{s['accuracy']:.3f}", str(s["failures"]),
+        cells.append((r.tracker, f"{s['lost_fraction']:.1%}", f"{s['accuracy']:.3f}",
+                      f"{s['centre_x']:.3f} / {s['centre_y']:.3f}", f"{s['log_area']:.3f} / {s['log_ratio']:.3f}",
+                      str(s["failures"]),
                       str(s["recoveries"]), f"{s['lost_for_good']} / {s['sequences']}", onset))
     return header, cells
 
