@@ -7,7 +7,8 @@ import pytest
 
 from tdatrack.cli import main
 from tdatrack.errors import TdaError
-from tdatrack.evaluation.robustness import format_robustness, robustness, sequence_robustness
+from tdatrack.evaluation.robustness import (attribute_table_rows, by_attribute, format_attribute_robustness,
+                                           format_robustness, robustness, sequence_robustness)
 
 BOX = np.array([100.0, 80.0, 40.0, 20.0])
 FAR = np.array([400.0, 300.0, 40.0, 20.0])  # no overlap with BOX
@@ -177,3 +178,40 @@ def test_fit_errors_split_accuracy_into_centre_and_size():
     assert b.centre_x == pytest.approx(r.centre_x) and b.log_area == pytest.approx(r.log_area)
     assert b.summary()["centre_y"] == pytest.approx(r.centre_y)
     assert "0.067 / 0.033" in format_robustness([b])
+
+
+def test_per_attribute():
+    gt = {k: np.tile(BOX, (100, 1)) for k in "abc"}
+    preds = {"a": _boxes(100, off=range(30, 60)), "b": _boxes(100, off=range(70, 100)),
+             "c": _boxes(100, half=range(1, 100))}
+    attrs = {"a": {"FM": 1, "IV": 0}, "b": {"FM": 1, "IV": 1}, "c": {"FM": 0, "IV": 1, "SV": 0}}
+    r = robustness(gt, preds, tracker="mine")
+    per = by_attribute(r, attrs)
+    assert list(per) == ["FM", "IV"]  # SV: no sequence has it
+    assert sorted(per["FM"].sequences) == ["a", "b"] and sorted(per["IV"].sequences) == ["b", "c"]
+    assert per["FM"].lost_fraction == pytest.approx(30 / 99) and per["FM"].lost_for_good == 1
+    assert per["IV"].accuracy == pytest.approx((1 + 1 / 3) / 2)
+    assert r.subset(["c", "zz"]).sequences.keys() == {"c"}
+    header, cells = attribute_table_rows([r], attrs)
+    assert header == ("tracker", "FM (2)", "IV (2)")
+    assert cells == [("mine", "30.3% / 1.000", "15.2% / 0.667")]
+    assert "robustness per attribute" in format_attribute_robustness([r], attrs)
+    assert format_attribute_robustness([r], {"a": {"FM": 0}}) == "" and attribute_table_rows([r], {}) is None
+
+
+def test_eval_robustness_per_attribute_cli(bench, capsys, tmp_path):
+    root, res = bench
+    attrs = tmp_path / "attributes.json"
+    attrs.write_text(json.dumps({"s1": {"IV": 1, "FM": 0}, "s2": {"IV": 0, "FM": 1}}))
+    out, report = tmp_path / "r.json", tmp_path / "r.html"
+    assert main(["eval", "--root", str(root), "--results", str(res), "--robustness", "--attributes", str(attrs),
+                 "--json", str(out), "--report", str(report)]) == 0
+    text = capsys.readouterr().out
+    assert "robustness per attribute" in text
+    line = next(ln for ln in text.splitlines() if ln.startswith("loses") and "/" in ln and "%" in ln
+                and ln.count("/") == 2)
+    assert "67.8% / 1.000" in line and "33.9% / 1.000" in line  # FM = s2 (40 / 59 lost), IV = s1 (20 / 59)
+    per = json.loads(out.read_text())["robustness"]["trackers"]["loses"]["attributes"]
+    assert per["IV"]["sequences"] == 1 and per["IV"]["lost_fraction"] == pytest.approx(20 / 59)
+    assert per["FM"]["lost_for_good"] == 1 and per["FM"]["median_onset"] == 20.0
+    assert "Per attribute: frames lost" in report.read_text()

@@ -169,6 +169,13 @@ def run(args) -> int:
 
             print()
             print(format_robustness(list(robust.values())))
+            if attributes:
+                from ..evaluation.robustness import format_attribute_robustness
+
+                table = format_attribute_robustness(list(robust.values()), attributes)
+                if table:
+                    print()
+                    print(table)
     if args.json:
         doc = report.to_json(results, args.protocol, attributes)
         if comparisons is not None:
@@ -176,8 +183,13 @@ def run(args) -> int:
                                  "trackers": {t: {m: c.to_dict() for m, c in by.items()}
                                               for t, by in comparisons.items()}}
         if robust is not None:
-            doc["robustness"] = report.clean_json({"lost_iou": args.lost_iou, "persist": args.persist,
-                                                   "trackers": {t: r.to_dict() for t, r in robust.items()}})
+            from ..evaluation.robustness import by_attribute
+
+            doc["robustness"] = report.clean_json({
+                "lost_iou": args.lost_iou, "persist": args.persist,
+                "trackers": {t: {**r.to_dict(), "attributes": {a: sub.summary() for a, sub in
+                                                               by_attribute(r, attributes).items()}}
+                             for t, r in robust.items()}})
         report.write_json(args.json, doc)
     sequence = None
     if args.sequence is not None:

@@ -244,10 +244,13 @@ def html_report(results: Mapping[str, TrackerResult], protocol: str, attributes=
              f"{len(results)} trackers.</p>", "<h2>All sequences</h2>", _html_table(results)]
     parts += [_img(fig) for _, fig in curve_figures(results)]
     if robustness:
-        from .robustness import legend, table_rows
+        from .robustness import attribute_table_rows, legend, table_rows
 
         rows = list(robustness.values())
         parts += ["<h2>Robustness</h2>", f"<p>{html.escape(legend(rows[0]))}</p>", html_table(*table_rows(rows))]
+        per_attr = attribute_table_rows(rows, attributes) if attributes else None
+        if per_attr:
+            parts += ["<p>Per attribute: frames lost / accuracy when not lost.</p>", html_table(*per_attr)]
     first = next(iter(results.values()), None)
     if first is not None and attributes:
         for attr, subset in attribute_subsets(attributes, first.sequences).items():

@@ -133,6 +133,11 @@ class Robustness:
                 "recoveries": self.recoveries, "lost_for_good": self.lost_for_good,
                 "median_onset": self.median_onset}
 
+    def subset(self, names: Seq[str]) -> "Robustness":
+        """The same tracker on the sequences of ``names`` it has (an attribute's, say)."""
+        return Robustness(self.tracker, self.lost_iou, self.persist,
+                          {n: self.sequences[n] for n in names if n in self.sequences})
+
     def to_dict(self) -> dict:
         return {**self.summary(), "per_sequence": {k: v.to_dict() for k, v in self.sequences.items()}}
 
@@ -237,3 +242,36 @@ def format_robustness(rows: Seq[Robustness]) -> str:
     if not rows:
         return ""
     return text_table(*table_rows(rows), title=f"robustness ({legend(rows[0])})")
+
+
+def by_attribute(r: Robustness, attributes: Mapping[str, Mapping[str, int]]) -> dict[str, Robustness]:
+    """{attribute: ``r`` on the sequences that have it} (attribute names sorted; as the
+    success tables per attribute, from ``attributes`` = {sequence: {ATTR: 0/1}})."""
+    from .metrics import attribute_subsets
+
+    return {a: r.subset(names) for a, names in attribute_subsets(attributes, list(r.sequences)).items()}
+
+
+def attribute_table_rows(rows: Seq[Robustness], attributes: Mapping[str, Mapping[str, int]]
+                         ) -> tuple[tuple[str, ...], list[tuple[str, ...]]] | None:
+    """(header, cells): one line per tracker, one "lost / accuracy" column per attribute (with
+    its sequence count); None when no sequence has an attribute."""
+    per = [by_attribute(r, attributes) for r in rows]
+    names = sorted({a for p in per for a in p})
+    if not names:
+        return None
+    counts = {a: max(len(p[a].sequences) for p in per if a in p) for a in names}
+    header = ("tracker", *(f"{a} ({counts[a]})" for a in names))
+    cells = []
+    for r, p in zip(rows, per):
+        cells.append((r.tracker, *(f"{p[a].lost_fraction:.1%} / {p[a].accuracy:.3f}" if a in p else "-"
+                                   for a in names)))
+    return header, cells
+
+
+def format_attribute_robustness(rows: Seq[Robustness], attributes: Mapping[str, Mapping[str, int]]) -> str:
+    """A plain-text table of the frames lost and the accuracy per attribute ("" when none)."""
+    from .report import text_table
+
+    table = attribute_table_rows(rows, attributes) if rows else None
+    return text_table(*table, title="robustness per attribute (frames lost / accuracy when not lost)") if table else ""
