@@ -2,6 +2,7 @@ import math
 
 import numpy as np
 import pytest
+import torch
 
 from helpers import random_net, tiny_config
 from tdatrack.config import ModelConfig, TrackConfig
@@ -207,3 +208,40 @@ def test_update_is_track_with_opencvs_ok_flag(lost_score):
 def test_lost_score_outside_0_1_is_an_error():
     with pytest.raises(TdaError, match="lost_score"):
         TrackConfig(lost_score=1.5)
+
+
+def test_recentre_searches_again_around_a_far_answer():
+    frames = [np.random.default_rng(i).integers(0, 40, (90, 120, 3), dtype=np.uint8) for i in range(5)]
+
+    def make(**kw):
+        t = Tracker(random_net(tiny_config(), seed=3), TrackConfig(**kw), device="cpu")
+        t.init(frames[0], (50, 30, 20, 25))
+        return t
+
+    ref, never, again = make(), make(recentre=1e9), make(recentre=0.0)
+    calls = []
+    search = again._search
+    again._search = lambda *a: calls.append(1) or search(*a)
+    stride = again.geometry.score_stride
+    for f in frames[1:]:
+        assert never.track(f) == ref.track(f)  # a threshold never reached: the official single search
+        # what the step must do, from the tracker's own state (_search changes nothing)
+        with torch.inference_mode():  # as track runs it (the fast convolutions are inference-only)
+            first = search(f, again.center, again.size)
+            second = search(f, first.center, again.size)
+        scale_z = again.geometry.exemplar_size / again._search_size(again.size, f.shape)
+        far = np.hypot(*(first.center - again.center)) * scale_z / stride > 0.0
+        n = len(calls)
+        box, score = again.track(f)
+        want = second if far else first
+        assert len(calls) - n == (2 if far else 1)
+        assert (box[0] + box[2] / 2, box[1] + box[3] / 2) == pytest.approx(tuple(want.center))
+        assert (box[2], box[3]) == pytest.approx(tuple(first.size))  # the size of the first search
+        assert score == want.score and np.array_equal(again.center, want.center)
+    assert len(calls) > len(frames) - 1  # a random net's answers are off centre: searched twice at least once
+
+
+def test_recentre_must_be_a_non_negative_number_of_cells():
+    with pytest.raises(TdaError, match="recentre"):
+        TrackConfig(recentre=-1.0)
+    assert TrackConfig(recentre=2).recentre == 2.0 and TrackConfig().recentre is None

@@ -166,7 +166,8 @@ def test_tune_an_optional_parameter(tmp_path, capsys):
                  "--space", "ratio_lr=0"]) == 0
     assert "ratio_lr=official" in capsys.readouterr().out
     rows = {r["id"]: json.loads(r["params"]) for r in csv.DictReader(open(out / "trials.csv"))}
-    own = {k: float(getattr(cfg.track, k)) for k in TUNABLE if k != "ratio_lr" and k not in SWITCHES}
+    # the checkpoint's own values: every number it sets (ratio_lr and recentre are unset, None)
+    own = {k: float(getattr(cfg.track, k)) for k in TUNABLE if getattr(cfg.track, k) is not None and k not in SWITCHES}
     assert set(rows) == {trial_id(own), trial_id({**own, "ratio_lr": 0.0})}
     boxes = np.loadtxt(out / "trials" / trial_id({**own, "ratio_lr": 0.0}) / "drift.txt", delimiter=",")
     assert np.allclose(boxes[:, 2] / boxes[:, 3], 20 / 24)  # the init box's aspect ratio throughout

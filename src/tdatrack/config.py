@@ -87,6 +87,11 @@ class TrackConfig:
     # the frames under 0.4 have lost the target, but they are 8-24 % of the lost frames (on a
     # distractor the score stays high; benchmarks/ablation.md).
     lost_score: float = 0.4
+    # When the box found lies more than this many score-grid cells (score_stride crop pixels)
+    # from the search crop's centre, search once more from the same state with the crop
+    # centred on it and keep that centre (the first search's size): a target near the crop's
+    # edge is placed less precisely (fast motion). None: one search a frame (official).
+    recentre: float | None = None
 
     def __post_init__(self):
         for f in dataclasses.fields(self):  # `--set key=value` reaches here without the YAML coercion
@@ -107,6 +112,8 @@ class TrackConfig:
             self.camera_motion = bool(self.camera_motion)
         if not 0.0 <= self.lost_score <= 1.0:
             raise TdaError(f"track.lost_score must be in [0, 1], got {self.lost_score!r}")
+        if self.recentre is not None and not self.recentre >= 0.0:
+            raise TdaError(f"track.recentre must be >= 0 (score cells) or null, got {self.recentre!r}")
         if self.camera_motion_check is not None and not self.camera_motion_check >= 0.0:
             raise TdaError(f"track.camera_motion_check must be >= 0 or null, got {self.camera_motion_check!r}")
 

@@ -189,11 +189,11 @@ class Tracker:
             motion = self.camera.update(image, (*self.center, *self.size))
         tc = time.perf_counter()
         self.timings = {"crop": 0.0, "network": 0.0, "post": 0.0}
-        if motion is None:
-            hyp = self._search(image, self.center, self.size)
-        else:
+        center, size = self.center, self.size
+        if motion is not None:
             center, size = move_box(motion, self.center, self.size)
-            hyp = self._search(image, center, size)
+        hyp = self._search(image, center, size)
+        if motion is not None:
             margin = self.config.camera_motion_check
             if margin is not None:
                 # a camera that follows its target moves the background, not the target: search at
@@ -201,14 +201,32 @@ class Tracker:
                 # better (real footage: boats, wakeboarders; benchmarks/ablation.md)
                 still = self._search(image, self.center, self.size)
                 if still.pscore > hyp.pscore + margin:
-                    hyp = still
+                    hyp, center, size = still, self.center, self.size
                     motion = None
+        if self.config.recentre is not None:
+            hyp = self._recentre(image, hyp, center, size)
         self.center, self.size, self.state = hyp.center, hyp.size, hyp.state
         self.last = hyp.maps
         self.last["motion"] = motion
         if self.camera is not None:
             self.timings["camera"] = tc - t0
         return hyp.box, hyp.score
+
+    def _recentre(self, image: np.ndarray, hyp: "_Hypothesis", center: np.ndarray, size: np.ndarray
+                  ) -> "_Hypothesis":
+        """``hyp`` (searched at ``center``, ``size``), or a second search from the same state with
+        the crop centred on it when it lies more than ``track.recentre`` score cells off centre."""
+        geo = self.geometry
+        scale_z = geo.exemplar_size / self._search_size(size, image.shape)
+        cells = float(np.hypot(*(hyp.center - center))) * scale_z / geo.score_stride
+        if cells <= self.config.recentre:
+            return hyp
+        again = self._search(image, hyp.center, size)
+        # the centre from the crop around the target, the size as the first search blended it (the
+        # second blends from the same prior size: keeping both would count one frame's size twice)
+        (cx, cy), (w, h) = again.center, hyp.size
+        return dataclasses.replace(again, box=(float(cx - w / 2), float(cy - h / 2), float(w), float(h)),
+                                   size=hyp.size)
 
     def _search(self, image: np.ndarray, center: np.ndarray, size: np.ndarray) -> "_Hypothesis":
         """One network step with the search region at (center, size); changes nothing but the timings."""
@@ -233,7 +251,7 @@ class Tracker:
         hyp.maps = {"cls": cls, "cen": cen.reshape(1, *cls.shape[1:]), "loc": loc, "crop": crop, "best": hyp.best}
         # seconds spent in each stage of this call (benchmarks read them)
         for k, v in (("crop", t1 - t0), ("network", t2 - t1), ("post", time.perf_counter() - t2)):
-            self.timings[k] += v
+            self.timings[k] = self.timings.get(k, 0.0) + v
         return hyp
 
     def _postprocess(self, cls, cen, loc, scale_z, center, size, image_shape) -> "_Hypothesis":
