@@ -231,7 +231,6 @@ def _run_realtime(args, source, tracker, init) -> int:
     return 0
 
 
-
 def _lost_score(tracker) -> float:
     """The score under which the box is drawn as lost (0: never, for trackers without one)."""
     return getattr(getattr(tracker, "config", None), "lost_score", 0.0)

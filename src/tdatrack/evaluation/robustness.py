@@ -76,35 +76,17 @@ class Robustness:
     def _scored(self) -> list[SequenceRobustness]:
         return [s for s in self.sequences.values() if s.frames]
 
-    @property
-    def lost_fraction(self) -> float:
-        v = [s.lost_fraction for s in self._scored()]
+    def _mean(self, name: str) -> float:
+        """Mean of a per-sequence figure over the sequences that have it (NaN where none does)."""
+        v = [x for x in (getattr(s, name) for s in self._scored()) if np.isfinite(x)]
         return float(np.mean(v)) if v else float("nan")
 
-    @property
-    def accuracy(self) -> float:
-        v = [s.accuracy for s in self._scored() if np.isfinite(s.accuracy)]
-        return float(np.mean(v)) if v else float("nan")
-
-    def _fit(self, name: str) -> float:
-        v = [getattr(s, name) for s in self._scored() if np.isfinite(getattr(s, name))]
-        return float(np.mean(v)) if v else float("nan")
-
-    @property
-    def centre_x(self) -> float:
-        return self._fit("centre_x")
-
-    @property
-    def centre_y(self) -> float:
-        return self._fit("centre_y")
-
-    @property
-    def log_area(self) -> float:
-        return self._fit("log_area")
-
-    @property
-    def log_ratio(self) -> float:
-        return self._fit("log_ratio")
+    lost_fraction = property(lambda self: self._mean("lost_fraction"))
+    accuracy = property(lambda self: self._mean("accuracy"))
+    centre_x = property(lambda self: self._mean("centre_x"))
+    centre_y = property(lambda self: self._mean("centre_y"))
+    log_area = property(lambda self: self._mean("log_area"))
+    log_ratio = property(lambda self: self._mean("log_ratio"))
 
     @property
     def failures(self) -> int:

@@ -193,16 +193,15 @@ class Tracker:
         if motion is not None:
             center, size = move_box(motion, self.center, self.size)
         hyp = self._search(image, center, size)
-        if motion is not None:
-            margin = self.config.camera_motion_check
-            if margin is not None:
-                # a camera that follows its target moves the background, not the target: search at
-                # the unmoved box as well and keep it when the network finds the target there clearly
-                # better (real footage: boats, wakeboarders; benchmarks/ablation.md)
-                still = self._search(image, self.center, self.size)
-                if still.pscore > hyp.pscore + margin:
-                    hyp, center, size = still, self.center, self.size
-                    motion = None
+        margin = self.config.camera_motion_check
+        if motion is not None and margin is not None:
+            # a camera that follows its target moves the background, not the target: search at
+            # the unmoved box as well and keep it when the network finds the target there clearly
+            # better (real footage: boats, wakeboarders; benchmarks/ablation.md)
+            still = self._search(image, self.center, self.size)
+            if still.pscore > hyp.pscore + margin:
+                hyp, center, size = still, self.center, self.size
+                motion = None
         if self.config.recentre is not None:
             hyp = self._recentre(image, hyp, center, size)
         self.center, self.size, self.state = hyp.center, hyp.size, hyp.state
