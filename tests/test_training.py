@@ -155,6 +155,49 @@ def test_lowlight_darkens_whole_clips_and_leaves_others_unchanged():
     assert 3 <= darkened <= 13
 
 
+class GreySet(BlobSet):
+    """BlobSet whose videos differ in their ground's grey level (video v: 40 + 60 v)."""
+
+    def __init__(self, n_videos=3):
+        super().__init__(n_videos=n_videos, n_frames=12)
+        for (v, f), img in self.images.items():
+            img[:] = 40 + 60 * v
+            img[235:275, 225:285] = (40, 200, 230)
+
+
+def test_negative_pairs_draw_the_clip_from_another_video_with_background_labels():
+    geo = Geometry.from_config(tiny_config())
+    kw = dict(num_prev=3, frame_range=5, seed=3)
+    plain = TrackingSamples([GreySet()], geo, 32, **kw)
+    off = TrackingSamples([GreySet()], geo, 32, neg=0.0, **kw)
+    neg = TrackingSamples([GreySet()], geo, 32, neg=1.0, **kw)
+    half = TrackingSamples([GreySet()], geo, 64, neg=0.5, **kw)
+
+    def video_of(img):  # the grey level of the crop's corner: which video it shows
+        return int(round((float(img[:, :8, :8].mean()) - 40) / 60))
+
+    for i in range(12):
+        a, o, n = plain[i], off[i], neg[i]
+        # neg 0 draws exactly the plain samples
+        assert torch.equal(a["search"], o["search"]) and torch.equal(a["label_cls"], o["label_cls"])
+        assert video_of(a["template"]) == video_of(a["search"][-1])
+        v = video_of(n["template"])
+        # every search frame of a negative clip from one other video
+        assert {video_of(x) for x in n["search"]} == {video_of(n["search"][0])} != {v}
+        assert (n["label_cls"] == 1).sum() == 0 and (n["label_cls"] == 0).sum() > 0
+        assert n["label_cen"].abs().sum() == 0 and n["weight_loc"].abs().sum() == 0
+        # the cells that would be the other object's positives are negatives
+        pos = torch.from_numpy(make_labels(n["bbox"].numpy(), geo, np.random.default_rng(0))["label_cls"] == 1)
+        assert pos.any() and (n["label_cls"][pos] == 0).all()
+    mixed = sum(video_of(half[i]["template"]) != video_of(half[i]["search"][-1]) for i in range(64))
+    assert 20 <= mixed <= 44
+
+
+def test_a_negative_pair_probability_outside_0_1_is_rejected(tmp_path):
+    with pytest.raises(TdaError, match="data.neg is a probability"):
+        load_train_config("cpu-tiny", ["data.neg=1.5"])
+
+
 # ------------------------------------------------------------------ discriminator
 
 def _sensitive(module):
@@ -204,6 +247,23 @@ def test_tc_discriminator_has_the_papers_size():
 def _fixed_batch(trainer, domain):
     loader = trainer._loader(domain, 0)
     return trainer._to(next(iter(loader)))
+
+
+def test_negative_pairs_reach_the_source_samples_only_and_train_the_classifier(tmp_path):
+    cfg = small_cfg(tmp_path, freeze_epochs=0, batch_size=2)
+    cfg.data.neg = 1.0
+    tr = Trainer(cfg, device="cpu", sets=sets(), progress=False)
+    assert tr._samples("source", 0).neg == 1.0 and tr._samples("target", 0).neg == 0.0
+    tr._set_mode(1)
+    tr._build_optimizer(1)
+    s, t = _fixed_batch(tr, "source"), _fixed_batch(tr, "target")
+    assert (s["label_cls"] == 1).sum() == 0 and (t["label_cls"] == 1).sum() > 0
+    before = copy.deepcopy(tr.model.state_dict())
+    logs = tr.step(s, t)
+    # no positive cell: no box to regress, a finite loss, and the classifier still learns
+    assert float(logs["iou"]) == 0.0 and float(logs["discle"]) == 0.0 and math.isfinite(float(logs["total"]))
+    assert tr.optimizer_step(logs)
+    assert any(not torch.equal(v, before[k]) for k, v in tr.model.state_dict().items() if "grader.cls" in k)
 
 
 @pytest.mark.parametrize("mode", ["baseline", "tc", "tc-two-pass", "plain", "legacy"])

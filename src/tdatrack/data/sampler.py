@@ -111,7 +111,7 @@ class TrackingSamples(torch.utils.data.Dataset):
     def __init__(self, sets: list[TrainSet], geo: Geometry, length: int, num_prev: int = 3, frame_range: int = 50,
                  template_aug: AugmentConfig | None = None, search_aug: AugmentConfig | None = None,
                  seed: int = 0, domain: int = 0, legacy_positive: bool = False, num_use: list[int] | None = None,
-                 lowlight: float = 0.0):
+                 lowlight: float = 0.0, neg: float = 0.0):
         if not sets:
             raise ValueError("no training set")
         self.sets = sets
@@ -123,6 +123,8 @@ class TrackingSamples(torch.utils.data.Dataset):
         self.seed, self.domain, self.epoch = seed, domain, 0
         self.legacy_positive = legacy_positive
         self.lowlight = float(lowlight)  # probability of darkening a whole clip as a night exposure
+        # probability of a negative pair: the search clip from another video, every label background
+        self.neg = float(neg)
         # pick a video with probability proportional to its number of tracks, sets by their weight
         self.entries = [(si, vi) for si, s in enumerate(sets) for vi, v in enumerate(s.videos) for _ in v.tracks]
         weights = np.ones(len(self.entries))
@@ -157,6 +159,14 @@ class TrackingSamples(torch.utils.data.Dataset):
         z = z.astype(np.float32)
         if rng.random() < ta.color:
             z = _color(z, rng)
+        negative = self.neg > 0 and len(s.videos) > 1 and rng.random() < self.neg
+        if negative:
+            # DaSiamRPN's negative pair: the clip follows another video's object, which must
+            # score as background under this template (the network learns to tell them apart)
+            vj = int(rng.integers(len(s.videos) - 1))
+            video = s.videos[vj + (vj >= vi)]
+            track = list(video.tracks)[int(rng.integers(len(video.tracks)))]
+            _, prev, xi = self.draw.frames(len(video.tracks[track].frames), rng)
         sa = self.search_aug
         # one geometric draw shared by every search frame (they share one crop transform)
         sdraw = (1 + rng.uniform(-1, 1) * sa.scale, 1 + rng.uniform(-1, 1) * sa.scale,
@@ -173,6 +183,10 @@ class TrackingSamples(torch.utils.data.Dataset):
                 crop = _blur(crop, rng)
             searches.append(crop)
         labels = make_labels(box, geo, rng, self.legacy_positive)
+        if negative:  # the other object's cells and the sampled background: all negatives
+            labels["label_cls"][labels["label_cls"] == 1] = 0.0
+            labels["label_cen"][:] = 0.0
+            labels["weight_loc"][:] = 0.0
         if self.lowlight > 0 and rng.random() < self.lowlight:  # drawn last: p=0 leaves samples unchanged
             draw = _lowlight_draw(rng)
             z = _lowlight(z, draw, rng)

@@ -34,6 +34,7 @@ class DataConfig:
     workers: int = 2
     legacy_positive: bool = False  # the official exact-centre positive rule
     lowlight: float = 0.0  # source clips darkened as one night exposure (gain, gamma, noise), probability
+    neg: float = 0.0  # negative pairs (search clip from another video, all background), probability; the paper: 0
 
 
 @dataclass
@@ -129,6 +130,9 @@ def load_train_config(config: str | None, overrides: list[str] | None = None) ->
         raise TdaError(f"{where}: da.align must be memory, features or both, got {cfg.da.align!r}")
     if cfg.da.discriminator.kind not in ("tc", "plain"):
         raise TdaError(f"{where}: da.discriminator.kind must be tc or plain")
+    for key in ("lowlight", "neg"):
+        if not 0.0 <= getattr(cfg.data, key) <= 1.0:
+            raise TdaError(f"{where}: data.{key} is a probability in [0, 1], got {getattr(cfg.data, key)}")
     if cfg.optim.optimizer not in ("sgd", "adam"):
         raise TdaError(f"{where}: optim.optimizer must be sgd or adam, got {cfg.optim.optimizer!r}")
     return cfg

@@ -169,7 +169,8 @@ class Trainer:
         ds = TrackingSamples(self.sets[domain], self.geo, length, cfg.data.num_prev, cfg.data.frame_range,
                              cfg.data.template, cfg.data.search, seed=cfg.seed, domain=0 if domain == "source" else 1,
                              legacy_positive=cfg.data.legacy_positive, num_use=num_use,
-                             lowlight=cfg.data.lowlight if domain == "source" else 0.0)
+                             lowlight=cfg.data.lowlight if domain == "source" else 0.0,
+                             neg=cfg.data.neg if domain == "source" else 0.0)
         ds.set_epoch(epoch)
         return ds
 
