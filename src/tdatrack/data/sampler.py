@@ -182,11 +182,7 @@ class TrackingSamples(torch.utils.data.Dataset):
             if rng.random() < sa.blur:
                 crop = _blur(crop, rng)
             searches.append(crop)
-        labels = make_labels(box, geo, rng, self.legacy_positive)
-        if negative:  # the other object's cells and the sampled background: all negatives
-            labels["label_cls"][labels["label_cls"] == 1] = 0.0
-            labels["label_cen"][:] = 0.0
-            labels["weight_loc"][:] = 0.0
+        labels = make_labels(box, geo, rng, self.legacy_positive, background=negative)
         if self.lowlight > 0 and rng.random() < self.lowlight:  # drawn last: p=0 leaves samples unchanged
             draw = _lowlight_draw(rng)
             z = _lowlight(z, draw, rng)

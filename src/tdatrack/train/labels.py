@@ -16,7 +16,10 @@ import numpy as np
 from ..geometry import Geometry
 
 
-def make_labels(box_xyxy, geo: Geometry, rng: np.random.Generator, legacy_positive: bool = False) -> dict[str, np.ndarray]:
+def make_labels(box_xyxy, geo: Geometry, rng: np.random.Generator, legacy_positive: bool = False,
+                background: bool = False) -> dict[str, np.ndarray]:
+    """``background``: the box is another object than the template's (a negative pair): its
+    positive cells become negatives, and there is no regression or soft-centre target."""
     n, o, s = geo.score_size, geo.offset, geo.score_stride
     x1, y1, x2, y2 = (float(v) for v in box_xyxy)
     idx = np.floor(np.clip((np.array([x1, y1, x2, y2]) - o) / s, 0, n - 1)).astype(int)
@@ -62,7 +65,10 @@ def make_labels(box_xyxy, geo: Geometry, rng: np.random.Generator, legacy_positi
         pos = cls > 0
     label = np.full((n, n), -1.0)
     label[cls == 0.0] = 0.0
-    label[pos] = 1.0
+    label[pos] = 0.0 if background else 1.0
+    if background:
+        cen[:] = 0.0
+        weight[:] = 0.0
     return {
         "label_cls": label[None].astype(np.float32),
         "label_loc": loc.astype(np.float32),
