@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 
 from ..errors import TdaError
 
@@ -56,7 +58,26 @@ class _ArgError(TdaError):
     pass
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM (`kill`, a scheduler's time limit) as an interrupt: the worker pools then cancel
+    their queued work and end their processes, which the default action left running."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
+    # only the main thread may set handlers; the previous one comes back for in-process callers
+    handler = signal.signal(signal.SIGTERM, _on_sigterm) if threading.current_thread() is threading.main_thread() else None
+    try:
+        return _main(argv)
+    finally:
+        if handler is not None:
+            signal.signal(signal.SIGTERM, handler)
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
 
     def _error(message: str):  # argparse errors: one line, exit 2
@@ -76,6 +97,9 @@ def main(argv: list[str] | None = None) -> int:
     except TdaError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except _Terminated:
+        print("terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
