@@ -12,29 +12,31 @@ import pytest
 pytestmark = pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc (Linux)")
 
 
+def _status(pid, key: str) -> str | None:
+    """A field of /proc/PID/status; None once the process is gone."""
+    try:
+        lines = Path(f"/proc/{pid}/status").read_text().splitlines()
+    except OSError:
+        return None
+    return next((line.split(None, 1)[1] for line in lines if line.startswith(key + ":")), None)
+
+
 def _pool_workers(pid: int) -> list[int]:
     found = []
     for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
+        if not d.name.isdigit() or _status(d.name, "PPid") != str(pid):
             continue
         try:
-            status = (d / "status").read_text()
-            cmd = (d / "cmdline").read_bytes()
+            if b"spawn_main" in (d / "cmdline").read_bytes():
+                found.append(int(d.name))
         except OSError:
             continue
-        ppid = next(int(line.split()[1]) for line in status.splitlines() if line.startswith("PPid:"))
-        if ppid == pid and b"spawn_main" in cmd:
-            found.append(int(d.name))
     return found
 
 
 def _alive(pid: int) -> bool:
-    try:
-        state = next(line for line in Path(f"/proc/{pid}/status").read_text().splitlines()
-                     if line.startswith("State:"))
-    except (OSError, StopIteration):
-        return False
-    return " Z " not in state + " "  # a zombie has ended
+    state = _status(pid, "State")
+    return state is not None and not state.startswith("Z")  # a zombie has ended
 
 
 def test_sigterm_ends_the_worker_pool(tmp_path):

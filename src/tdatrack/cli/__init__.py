@@ -69,12 +69,14 @@ def _on_sigterm(signum, frame):
 
 def main(argv: list[str] | None = None) -> int:
     # only the main thread may set handlers; the previous one comes back for in-process callers
-    handler = signal.signal(signal.SIGTERM, _on_sigterm) if threading.current_thread() is threading.main_thread() else None
+    # (None from signal.signal: one not set from Python, where the default is the closest)
+    if threading.current_thread() is not threading.main_thread():
+        return _main(argv)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return _main(argv)
     finally:
-        if handler is not None:
-            signal.signal(signal.SIGTERM, handler)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
 def _main(argv: list[str] | None) -> int:
