@@ -92,6 +92,15 @@ class TrackConfig:
     # centred on it and keep that centre (the first search's size): a target near the crop's
     # edge is placed less precisely (fast motion). None: one search a frame (official).
     recentre: float | None = None
+    # Move the reported box's centre this fraction of the way to where a grey template of the
+    # target (first box, then updated at refine_rate from the refined boxes) matches best (NCC
+    # at least refine_min) within refine_search of the box's size beyond each side; the
+    # tracker's state keeps the network's box (tracking/refine.py). The network's box is placed
+    # loosely at night (headlight glow); a template keeps the body. None: the network's box.
+    refine: float | None = None
+    refine_search: float = 0.25
+    refine_rate: float = 0.05
+    refine_min: float = 0.5
 
     def __post_init__(self):
         for f in dataclasses.fields(self):  # `--set key=value` reaches here without the YAML coercion
@@ -114,6 +123,14 @@ class TrackConfig:
             raise TdaError(f"track.lost_score must be in [0, 1], got {self.lost_score!r}")
         if self.recentre is not None and not self.recentre >= 0.0:
             raise TdaError(f"track.recentre must be >= 0 (score cells) or null, got {self.recentre!r}")
+        if self.refine is not None and not 0.0 <= self.refine <= 1.0:
+            raise TdaError(f"track.refine must be in [0, 1] or null, got {self.refine!r}")
+        if not self.refine_search > 0.0:
+            raise TdaError(f"track.refine_search must be > 0, got {self.refine_search!r}")
+        if not 0.0 <= self.refine_rate <= 1.0:
+            raise TdaError(f"track.refine_rate must be in [0, 1], got {self.refine_rate!r}")
+        if not -1.0 <= self.refine_min <= 1.0:
+            raise TdaError(f"track.refine_min must be in [-1, 1] (an NCC), got {self.refine_min!r}")
         if self.camera_motion_check is not None and not self.camera_motion_check >= 0.0:
             raise TdaError(f"track.camera_motion_check must be >= 0 or null, got {self.camera_motion_check!r}")
 

@@ -19,6 +19,7 @@ from ..errors import TdaError
 from ..geometry import Geometry, decode_loc
 from .camera_motion import CameraMotion, move_box
 from .crop import channel_mean, context_size, get_subwindow
+from .refine import CentreRefiner
 
 
 def _validate_image(image: np.ndarray) -> np.ndarray:
@@ -98,6 +99,7 @@ class Tracker:
         self.window = self.geometry.hanning().reshape(-1)
         self.state = None
         self.camera: CameraMotion | None = None
+        self.refiner: CentreRefiner | None = None
         self.last: dict = {}
         self.timings: dict[str, float] = {}
 
@@ -170,6 +172,11 @@ class Tracker:
         if self.config.camera_motion:
             self.camera = CameraMotion()
             self.camera.reset(image)
+        self.refiner = None
+        c = self.config
+        if c.refine is not None:
+            self.refiner = CentreRefiner(c.refine, c.refine_search, c.refine_rate, c.refine_min)
+            self.refiner.reset(image, self.center, self.size)
 
     def update(self, image: np.ndarray) -> tuple[bool, tuple[float, float, float, float]]:
         """OpenCV's ``ok, box = tracker.update(frame)``: :meth:`track`, with ``ok`` False when
@@ -209,7 +216,16 @@ class Tracker:
         self.last["motion"] = motion
         if self.camera is not None:
             self.timings["camera"] = tc - t0
-        return hyp.box, hyp.score
+        box = hyp.box
+        if self.refiner is not None:
+            tr = time.perf_counter()
+            refined = self.refiner.refine(image, hyp.center, hyp.size)
+            if refined is not None:  # the reported box only: the next search starts from the network's
+                (cx, cy), (w, h) = refined, hyp.size
+                cx, cy = min(max(cx, 0.0), image.shape[1]), min(max(cy, 0.0), image.shape[0])  # as the network's
+                box = (float(cx - w / 2), float(cy - h / 2), float(w), float(h))
+            self.timings["refine"] = time.perf_counter() - tr
+        return box, hyp.score
 
     def _recentre(self, image: np.ndarray, hyp: "_Hypothesis", center: np.ndarray, size: np.ndarray
                   ) -> "_Hypothesis":
