@@ -44,6 +44,11 @@ def _gray_region(image: np.ndarray, center, extent) -> tuple[np.ndarray, np.ndar
     return gray, np.asarray(center, np.float64) - (x0, y0)
 
 
+def _pixels(size, k: float) -> tuple[int, int]:
+    """A (w, h) box's size in pixels at scale ``k`` (3 at least: a match needs a neighbourhood)."""
+    return max(3, int(round(size[0] * k))), max(3, int(round(size[1] * k)))
+
+
 class CentreRefiner:
     """``reset(image, center, size)`` on the first frame, then ``refine(image, center, size)``
     returns the refined centre for the network's box, or ``None`` when the match is too weak."""
@@ -57,13 +62,9 @@ class CentreRefiner:
         self.pixels = pixels  # the template's shorter side: matching cost independent of the target's size
         self.template: np.ndarray | None = None
 
-    def _shape(self, size) -> tuple[int, int]:
-        k = self.pixels / min(size)
-        return max(3, int(round(size[0] * k))), max(3, int(round(size[1] * k)))
-
     def reset(self, image: np.ndarray, center, size) -> None:
         gray, c = _gray_region(image, center, size)
-        self.template = _gray_patch(gray, c, size, self._shape(size))
+        self.template = _gray_patch(gray, c, size, _pixels(size, self.pixels / min(size)))
 
     def refine(self, image: np.ndarray, center, size) -> np.ndarray | None:
         center, size = np.asarray(center, np.float64), np.asarray(size, np.float64)
@@ -71,10 +72,9 @@ class CentreRefiner:
         gray, c = _gray_region(image, center, size * ext)  # every patch below lies in the window
         offset = c - center
         k = self.pixels / min(size)
-        tw, th = self._shape(size)
+        tw, th = _pixels(size, k)
         tpl = cv2.resize(self.template, (tw, th))
-        # the window at the template's scale, so one template pixel is one window pixel
-        ww, wh = max(3, int(round(size[0] * ext * k))), max(3, int(round(size[1] * ext * k)))
+        ww, wh = _pixels(size * ext, k)  # the window at the template's scale: one pixel is one pixel
         if ww <= tw or wh <= th:
             return None
         win = _gray_patch(gray, c, size * ext, (ww, wh))
