@@ -67,5 +67,21 @@ for row in TDA Baseline; do
   tdatrack tune --checkpoint runs/tune-scale-$row/tuned.pt --root data/synth-val24/night --out runs/tune-refine-$row \
       --workers 2 --space refine=0.5 --save runs/tune-refine-$row/tuned.pt
 done
-cp runs/tune-refine-TDA/tuned.pt tda-tiny.pt
-cp runs/tune-refine-Baseline/tuned.pt baseline-tiny.pt
+# the template updated from confident frames (track.template_rate 0.05, anchored to the first):
+# one more trial for each model on all 96 night validation scenes (the 24 and 72 more, linked
+# into one folder); `tune --save` keeps a model's own values where they score higher
+tdatrack synth data/synth-val72 --sequences 72 --frames 150 --domain night --size 640x360 --seed 9400
+mkdir -p data/val96/anno data/val96/data_seq
+for set in val24/night val72; do
+  for d in data/synth-$set/data_seq/*; do
+    seq="$(basename "$d")"; name="${set%%/*}_$seq"
+    ln -sfn "$(realpath "$d")" "data/val96/data_seq/$name"
+    ln -sfn "$(realpath "data/synth-$set/anno/$seq.txt")" "data/val96/anno/$name.txt"
+  done
+done
+for row in TDA Baseline; do
+  tdatrack tune --checkpoint runs/tune-refine-$row/tuned.pt --root data/val96 --out runs/tune-template-$row \
+      --workers 2 --space template_rate=0.05 --save runs/tune-template-$row/tuned.pt
+done
+cp runs/tune-template-TDA/tuned.pt tda-tiny.pt
+cp runs/tune-template-Baseline/tuned.pt baseline-tiny.pt

@@ -165,6 +165,30 @@ def test_io_binding_path_equals_plain_runs(exported):
         assert plain.track(f) == bound.track(f)
 
 
+def test_onnx_template_update_follows_torch(exported):
+    """track.template_rate through the exported graphs (template entry from the init graph), with
+    and without I/O binding, tracks as the torch network does."""
+    net, out, cfg = exported
+    frames, box = _scene(40, seed=2)
+    track = TrackConfig(score_mode="legacy", template_rate=0.3, template_weight=0.5, template_min=0.0)
+    ref = Tracker(net, track, device="cpu", fast=False)
+    runs = [Tracker(None, track, engine=OnnxEngine(out, iobinding=b)) for b in (False, True)]
+    for t in (ref, *runs):
+        t.init(frames[0], box)
+    worst = 0.0
+    for f in frames[1:]:
+        a, _ = ref.track(f)
+        for t in runs:
+            worst = max(worst, float(np.abs(np.subtract(a, t.track(f)[0])).max()))
+    assert worst <= 0.5
+    # the export holds the correlation kernel, linear in the features: the kernel of the average
+    kernel = correlation_kernel(ref.state.zf, runs[0].state.zf.shape[2] // ref.state.zf.shape[2]).numpy()
+    for t in runs:
+        zf = t.state.zf if isinstance(t.state.zf, np.ndarray) else t.state.zf.numpy()  # bound: an OrtValue
+        np.testing.assert_allclose(zf, kernel, rtol=1e-3, atol=1e-3)
+    assert not np.allclose(runs[0].state.zf, runs[0]._zf0)
+
+
 @pytest.mark.parametrize("precision", ["fp16", "int8"])
 def test_lossy_variants_load_and_run(exported, precision):
     _, out, _ = exported

@@ -101,6 +101,14 @@ class TrackConfig:
     refine_search: float = 0.25
     refine_rate: float = 0.05
     refine_min: float = 0.5
+    # Template update: at frames scoring at least template_min, the template features of the
+    # reported box join a running average at template_rate, and the network correlates with
+    # (1 - template_weight) * first + template_weight * average. The first template alone lets
+    # the tiny networks slide onto passing vehicles and bright pavement at night; the anchor
+    # keeps a wrong update from taking over (benchmarks/ablation.md). None: the first template.
+    template_rate: float | None = None
+    template_weight: float = 0.5
+    template_min: float = 0.6
 
     def __post_init__(self):
         for f in dataclasses.fields(self):  # `--set key=value` reaches here without the YAML coercion
@@ -131,6 +139,12 @@ class TrackConfig:
             raise TdaError(f"track.refine_rate must be in [0, 1], got {self.refine_rate!r}")
         if not -1.0 <= self.refine_min <= 1.0:
             raise TdaError(f"track.refine_min must be in [-1, 1] (an NCC), got {self.refine_min!r}")
+        if self.template_rate is not None and not 0.0 <= self.template_rate <= 1.0:
+            raise TdaError(f"track.template_rate must be in [0, 1] or null, got {self.template_rate!r}")
+        if not 0.0 <= self.template_weight <= 1.0:
+            raise TdaError(f"track.template_weight must be in [0, 1], got {self.template_weight!r}")
+        if not 0.0 <= self.template_min <= 1.0:
+            raise TdaError(f"track.template_min must be in [0, 1] (a score), got {self.template_min!r}")
         if self.camera_motion_check is not None and not self.camera_motion_check >= 0.0:
             raise TdaError(f"track.camera_motion_check must be >= 0 or null, got {self.camera_motion_check!r}")
 

@@ -233,7 +233,10 @@ def calibration_feeds(model: TCTrackNet, track: TrackConfig, frames: list[np.nda
 
     class Recorder:
         def init(self, z, x0):
-            return net.init_state(template_state(net, net.template_features(z)), x0)
+            return net.init_state(self.template(z), x0)
+
+        def template(self, z):  # track.template_rate: the calibration follows the tracker's own template
+            return template_state(net, net.template_features(z))
 
         def step(self, state, x):
             feeds.append({"x": x.numpy().copy(), **{k: v.numpy().copy() for k, v in zip(STATE, state.tensors())}})

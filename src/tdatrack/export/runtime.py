@@ -164,6 +164,14 @@ class OnnxEngine:
             out = [ort.OrtValue.ortvalue_from_numpy(a, self._device, 0) for a in out]
         return TrackState(*out)
 
+    def template(self, z: np.ndarray) -> np.ndarray:
+        """The template entry of the state for a crop (``track.template_rate``). The export has
+        no template-only graph: the init graph runs on a blank search crop, whose output's
+        template entry depends on ``z`` alone (the correlation kernel, where the export holds
+        that instead of the features, is linear in them, so averages carry over)."""
+        x = np.zeros((1, 3, self.geometry.instance_size, self.geometry.instance_size), z.dtype)
+        return self.init_sess.run([STATE[0]], {"z": z, "x0": x})[0]
+
     def step(self, state: TrackState, x: np.ndarray):
         if self.iobinding:
             return self._step_bound(state, x)
@@ -179,9 +187,11 @@ class OnnxEngine:
         ort = _ort()
         b = self.step_sess.io_binding()
         b.bind_cpu_input("x", x)
+        bound = []  # held to the end of the run; the template goes on as a device value (one upload per update)
         for name, value in zip(STATE, state.tensors()):
-            if isinstance(value, np.ndarray):
+            if isinstance(value, np.ndarray):  # a template the tracker updated (track.template_rate)
                 value = ort.OrtValue.ortvalue_from_numpy(value, self._device, 0)
+            bound.append(value)
             b.bind_ortvalue_input(name, value)
         for name in RAW_OUTPUTS:
             b.bind_output(name, "cpu")
@@ -191,7 +201,7 @@ class OnnxEngine:
         vals = dict(zip([o.name for o in self.step_sess.get_outputs()], b.get_outputs()))
         out = {"cls": vals["cls"].numpy(), "cen": vals["cen"].numpy(), "loc": vals["loc"].numpy(),
                "memory": vals["encoder_memory"].numpy()}
-        return out, TrackState(state.zf, vals["next_window1"], vals["next_window2"], vals["next_memory"])
+        return out, TrackState(bound[0], vals["next_window1"], vals["next_window2"], vals["next_memory"])
 
 
 __all__ = ["OnnxBundle", "OnnxEngine", "make_session", "PRECISIONS", "PROVIDERS", "STEP_INPUTS"]

@@ -195,5 +195,9 @@ class FastStep:
         zf = self.net.template_features(self._fmt(z))
         return self.net.init_state(zf, self._fmt(x0))
 
+    def template(self, z: torch.Tensor) -> torch.Tensor:
+        """The template features of a crop, as the state holds them (``track.template_rate``)."""
+        return self.net.template_features(self._fmt(z))
+
     def step(self, state: TrackState, x: torch.Tensor):
         return self.net.step(state, self._fmt(x))

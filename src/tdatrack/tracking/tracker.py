@@ -100,6 +100,7 @@ class Tracker:
         self.state = None
         self.camera: CameraMotion | None = None
         self.refiner: CentreRefiner | None = None
+        self._zf0 = self._zavg = None  # first and averaged template features (track.template_rate)
         self.last: dict = {}
         self.timings: dict[str, float] = {}
 
@@ -177,6 +178,9 @@ class Tracker:
         if c.refine is not None:
             self.refiner = CentreRefiner(c.refine, c.refine_search, c.refine_rate, c.refine_min)
             self.refiner.reset(image, self.center, self.size)
+        self._zf0 = self._zavg = None
+        if c.template_rate is not None:
+            self._zf0 = self._zavg = _plain(self.state.zf)
 
     def update(self, image: np.ndarray) -> tuple[bool, tuple[float, float, float, float]]:
         """OpenCV's ``ok, box = tracker.update(frame)``: :meth:`track`, with ``ok`` False when
@@ -225,7 +229,30 @@ class Tracker:
                 cx, cy = min(max(cx, 0.0), image.shape[1]), min(max(cy, 0.0), image.shape[0])  # as the network's
                 box = (float(cx - w / 2), float(cy - h / 2), float(w), float(h))
             self.timings["refine"] = time.perf_counter() - tr
+        if self._zf0 is not None and hyp.score >= self.config.template_min:
+            tt = time.perf_counter()
+            self._update_template(image, box)
+            self.timings["template"] = time.perf_counter() - tt
         return box, hyp.score
+
+    def _update_template(self, image: np.ndarray, box) -> None:
+        """Blend the template features of ``box`` into the running average and correlate the
+        next frames with the anchored mix of it and the first template (``track.template_rate``)."""
+        c, geo = self.config, self.geometry
+        x, y, w, h = box
+        s_z = round(context_size(w, h, c.context_amount))
+        z = get_subwindow(image, (x + w / 2, y + h / 2), geo.exemplar_size, s_z, self.pad)
+        if self.engine is None:
+            zf = self.model.template_features(self._to_tensor(z))
+        else:
+            template = getattr(self.engine, "template", None)
+            if template is None:
+                raise TdaError(f"track.template_rate: the {type(self.engine).__name__} engine cannot "
+                               f"compute template features (set track.template_rate to null)")
+            zf = template(self._input(z))
+        r, a = c.template_rate, c.template_weight
+        self._zavg = (1 - r) * self._zavg + r * _plain(zf)
+        self.state = dataclasses.replace(self.state, zf=(1 - a) * self._zf0 + a * self._zavg)
 
     def _recentre(self, image: np.ndarray, hyp: "_Hypothesis", center: np.ndarray, size: np.ndarray
                   ) -> "_Hypothesis":
@@ -329,6 +356,13 @@ class _Hypothesis:
     size: np.ndarray
     state: object = None
     maps: dict = dataclasses.field(default_factory=dict)
+
+
+def _plain(a):
+    """A state tensor as a torch tensor or NumPy array, so that template averages are plain
+    arithmetic. An ONNX Runtime value is copied out: its ``numpy()`` is a view of memory the
+    value frees when the state moves on."""
+    return a if isinstance(a, (torch.Tensor, np.ndarray)) else np.array(a.numpy(), copy=True)
 
 
 def _numpy(a) -> np.ndarray:
