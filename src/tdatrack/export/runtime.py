@@ -168,7 +168,8 @@ class OnnxEngine:
         """The template entry of the state for a crop (``track.template_rate``). The export has
         no template-only graph: the init graph runs on a blank search crop, whose output's
         template entry depends on ``z`` alone (the correlation kernel, where the export holds
-        that instead of the features, is linear in them, so averages carry over)."""
+        that instead of the features, is affine in them, so averages with weights summing to
+        one carry over)."""
         x = np.zeros((1, 3, self.geometry.instance_size, self.geometry.instance_size), z.dtype)
         return self.init_sess.run([STATE[0]], {"z": z, "x0": x})[0]
 
