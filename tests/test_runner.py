@@ -93,3 +93,40 @@ def test_a_failing_sequence_stops_a_parallel_run_without_draining_the_queue(tmp_
     # the run stopped at the failure: the sequences still queued were cancelled, not run first
     finished = list((res / "tiny").glob("s*.txt"))
     assert len(finished) < 6
+
+
+def _num_threads():
+    import torch
+
+    return torch.get_num_threads()
+
+
+def test_threads_reach_the_workers_and_the_in_process_run(tmp_path, monkeypatch):
+    """--threads sets each worker's torch threads (whatever --workers is), so the rounding of the
+    network's sums, and with it the boxes, can be held fixed across worker counts."""
+    import torch
+
+    from tdatrack.evaluation import runner
+
+    with runner.worker_pool(2, torch.set_num_threads, threads=3) as pool:
+        assert [f.result() for f in [pool.submit(_num_threads) for _ in range(2)]] == [3, 3]
+    with runner.worker_pool(2, torch.set_num_threads) as pool:  # default: the cores shared out
+        assert pool.submit(_num_threads).result() == max(1, (__import__("os").cpu_count() or 1) // 2)
+
+    seen = []
+    monkeypatch.setattr(runner, "_run_one", lambda tracker, seq, out, rt: seen.append(torch.get_num_threads())
+                        or {"name": seq.name, "fps": 1.0})
+
+    class Spec:
+        def default_result_name(self):
+            return "x"
+
+        def build(self):
+            return None
+
+    class Seq:
+        name = "a"
+
+    before = torch.get_num_threads()
+    runner.run_benchmark(Spec(), [Seq()], tmp_path, workers=1, progress=False, threads=before + 1)
+    assert seen == [before + 1] and torch.get_num_threads() == before

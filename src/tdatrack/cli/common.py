@@ -58,7 +58,8 @@ def add_backend(parser) -> None:
                         help="ONNX Runtime execution provider (default cpu)")
     if not any("--threads" in a.option_strings for a in parser._actions):
         parser.add_argument("--threads", type=int, default=None,
-                            help="CPU threads (default: one per core)")
+                            help="CPU threads of each process (default: the cores, shared among --workers); "
+                                 "the same count gives the same boxes whatever --workers is")
 
 
 def check_backend(args, peer: bool = False) -> None:

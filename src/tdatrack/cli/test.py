@@ -46,10 +46,6 @@ def run(args) -> int:
             raise TdaError("--realtime runs one sequence at a time (parallel workers would distort the latency); "
                            "drop --workers")
     check_backend(args, peer=bool(args.tracker))
-    if args.threads and args.backend == "torch":
-        import torch
-
-        torch.set_num_threads(args.threads)
     seqs = open_benchmark(args.root, args.dataset)
     if args.sequence:
         names = {s.name for s in seqs}
@@ -74,7 +70,8 @@ def run(args) -> int:
         spec = TrackerSpec("checkpoint", str(path), device=args.device, exact=args.exact,
                            overrides=parse_sets(args.set), precision=args.precision or "fp32")
         spec.build()  # fail fast on a bad checkpoint or override, before any sequence runs
-    summary = run_benchmark(spec, seqs, args.out, args.name, workers=args.workers, realtime=args.realtime)
+    summary = run_benchmark(spec, seqs, args.out, args.name, workers=args.workers, realtime=args.realtime,
+                            threads=args.threads)
     line = (f"{summary['ran']} sequences tracked, {summary['sequences']} in all; results in {summary['out']}; "
             f"mean {summary['mean_fps']:.1f} FPS")
     if args.realtime:

@@ -26,6 +26,9 @@ def register(sub) -> None:
                    help="what to maximise (default: success)")
     p.add_argument("--protocol", default="tda", choices=["tda", "pysot", "got10k"], help="metric conventions")
     p.add_argument("--workers", type=int, default=1, help="sequences run in parallel processes")
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch threads of each process (default: the cores, shared among --workers); "
+                        "the same count gives the same boxes whatever --workers is")
     p.add_argument("--top", type=int, default=10, help="rows of the ranking printed (default 10)")
     p.add_argument("--save", metavar="OUT.pt", help="write a copy of the checkpoint carrying the best values")
     add_device(p)
@@ -38,6 +41,8 @@ def run(args) -> int:
 
     if args.workers < 1:
         raise TdaError("--workers must be at least 1")
+    if args.threads is not None and args.threads < 1:
+        raise TdaError("--threads must be at least 1")
     if args.trials is not None and args.trials < 1:
         raise TdaError("--trials must be at least 1")
     space = parse_space(args.space)
@@ -45,7 +50,7 @@ def run(args) -> int:
     if not seqs:
         raise TdaError(f"no sequences found in {args.root}")
     result = tune(args.checkpoint, seqs, space, args.out, trials=args.trials, seed=args.seed, metric=args.metric,
-                  protocol=args.protocol, workers=args.workers, device=args.device)
+                  protocol=args.protocol, workers=args.workers, device=args.device, threads=args.threads)
     print()
     print(f"{len(result.trials)} trials on {len(seqs)} sequences of {args.root}, ranked by {args.metric} "
           f"(* the checkpoint's own values)")

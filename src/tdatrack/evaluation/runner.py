@@ -101,10 +101,27 @@ def run_sequence(tracker, seq: Sequence, out: Path) -> dict:
 
 
 @contextmanager
-def worker_pool(workers: int, initializer, *initargs):
+def torch_threads(threads: int | None):
+    """``threads`` torch threads inside the block (None: leave them), restored after it."""
+    if not threads:
+        yield
+        return
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+@contextmanager
+def worker_pool(workers: int, initializer, *initargs, threads: int | None = None):
     """A pool of ``workers`` spawned processes, each set up by ``initializer(*initargs, threads)``
-    with its share of the cores. On an error the queued work is cancelled, not run first."""
-    threads = max(1, (os.cpu_count() or 1) // workers)
+    with ``threads`` threads, by default its share of the cores. On an error the queued work is
+    cancelled, not run first."""
+    threads = threads or max(1, (os.cpu_count() or 1) // workers)
     pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"),  # torch and fork do not mix
                                initializer=initializer, initargs=(*initargs, threads))
     try:
@@ -143,8 +160,13 @@ def _worker_run(seq: Sequence, out: str, realtime: float | None = None) -> dict:
 
 
 def run_benchmark(spec: TrackerSpec, sequences: list[Sequence], out: str | Path, name: str | None = None,
-                  workers: int = 1, progress: bool = True, log=print, realtime: float | None = None) -> dict:
+                  workers: int = 1, progress: bool = True, log=print, realtime: float | None = None,
+                  threads: int | None = None) -> dict:
     """Run ``spec`` over ``sequences``; returns a summary with per-sequence FPS.
+
+    ``threads``: torch threads of each worker process (default: the cores shared out). The
+    thread count changes the rounding of the network's sums, so the same ``threads`` gives the
+    same boxes whatever ``workers`` is.
 
     ``realtime``: latency-aware evaluation with the video playing at that many
     frames per second (:mod:`tdatrack.evaluation.realtime`); the default result name
@@ -166,12 +188,13 @@ def run_benchmark(spec: TrackerSpec, sequences: list[Sequence], out: str | Path,
     bar = tqdm(total=len(todo), unit="seq", disable=None if progress else True, desc=out.name)
     if workers <= 1 or len(todo) <= 1:
         tracker = spec.build() if todo else None
-        for seq in todo:
-            bar.set_postfix_str(seq.name)
-            results.append(_run_one(tracker, seq, out, realtime))
-            bar.update(1)
+        with torch_threads(threads):
+            for seq in todo:
+                bar.set_postfix_str(seq.name)
+                results.append(_run_one(tracker, seq, out, realtime))
+                bar.update(1)
     else:
-        with worker_pool(workers, _worker_init, spec) as pool:
+        with worker_pool(workers, _worker_init, spec, threads=threads) as pool:
             futures = {pool.submit(_worker_run, s, str(out), realtime): s for s in todo}
             for fut in as_completed(futures):
                 results.append(fut.result())  # a failed sequence stops the run; finished files stay

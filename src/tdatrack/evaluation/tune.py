@@ -259,8 +259,10 @@ def _mean_fps(folder: Path, names: list[str]) -> float:
 
 def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *, trials: int | None = None,
          seed: int = 0, metric: str = "success", protocol: str = "tda", workers: int = 1,
-         device: str | None = None, log=print, progress: bool = True) -> TuneResult:
+         device: str | None = None, log=print, progress: bool = True, threads: int | None = None) -> TuneResult:
     """Run every candidate of ``space`` over ``sequences``; trials sorted best first.
+    ``threads``: torch threads per process (default: the cores shared out; see
+    :func:`~tdatrack.evaluation.runner.run_benchmark`).
 
     One tracker per process for the whole search (a trial only swaps its config), and with
     ``workers`` > 1 one pool fed every (trial, sequence) pair, so no core idles between trials."""
@@ -273,7 +275,7 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
     from ..models.zoo import resolve_checkpoint
     from ..tracking.tracker import resolve_device
     from .metrics import check_protocol, evaluate_tracker
-    from .runner import TrackerSpec, _worker_init, is_finished, worker_pool
+    from .runner import TrackerSpec, _worker_init, is_finished, torch_threads, worker_pool
 
     if metric not in METRICS:
         raise TdaError(f"--metric must be one of {', '.join(METRICS)}, got {metric!r}")
@@ -333,11 +335,12 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
     spec = TrackerSpec("checkpoint", path, device=device)
     if tasks and (workers <= 1 or len(tasks) == 1):
         tracker = spec.build()
-        for tid, seq in tasks:
-            _track(tracker, params_of[tid], seq, out / "trials" / tid)
-            completed(tid)
+        with torch_threads(threads):
+            for tid, seq in tasks:
+                _track(tracker, params_of[tid], seq, out / "trials" / tid)
+                completed(tid)
     elif tasks:
-        with worker_pool(workers, _worker_init, spec) as pool:
+        with worker_pool(workers, _worker_init, spec, threads=threads) as pool:
             futures = [pool.submit(_worker_task, tid, params_of[tid], seq, str(out / "trials" / tid))
                        for tid, seq in tasks]  # in trial order: trials finish one after another
             for fut in as_completed(futures):
