@@ -22,6 +22,7 @@ import numpy as np
 from ..data.sequence import Sequence
 from ..errors import TdaError
 from ..models.checkpoint import atomic_write
+from ..threads import torch_threads
 
 
 @dataclass
@@ -98,22 +99,6 @@ def run_sequence(tracker, seq: Sequence, out: Path) -> dict:
     atomic_write(result_path(out, seq.name), lambda tmp: Path(tmp).write_text(text))
     fps = (len(seq) - 1) / times[1:].sum() if len(seq) > 1 and times[1:].sum() > 0 else 0.0
     return {"name": seq.name, "frames": len(seq), "fps": float(fps)}
-
-
-@contextmanager
-def torch_threads(threads: int | None):
-    """``threads`` torch threads inside the block (None: leave them), restored after it."""
-    if not threads:
-        yield
-        return
-    import torch
-
-    before = torch.get_num_threads()
-    torch.set_num_threads(threads)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
 
 
 @contextmanager

@@ -16,6 +16,7 @@ from multiprocessing import get_context
 import numpy as np
 
 from ..errors import TdaError
+from ..threads import torch_threads
 
 OUR_BACKENDS = ("torch", "torch-bf16", "onnx", "onnx-fp16", "onnx-int8")
 PEER_BACKENDS = ("csrt", "kcf", "mil", "nanotrack", "vittrack")
@@ -153,23 +154,7 @@ def quiet_opencv() -> None:
         pass
 
 
-def _restoring_threads(fn):
-    import functools
-
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        import torch
-
-        before = torch.get_num_threads()
-        try:
-            return fn(*args, **kwargs)
-        finally:
-            torch.set_num_threads(before)
-
-    return wrapper
-
-
-@_restoring_threads
+@torch_threads()  # a recipe's threads do not outlive the run
 def measure(recipe: TrackerRecipe, frames_recipe: FrameRecipe, warmup: int = 5) -> dict:
     """Run one tracker over the frames in this process; per-stage latency, FPS, memory."""
     import torch
@@ -218,7 +203,7 @@ def measure_isolated(recipe: TrackerRecipe, frames_recipe: FrameRecipe, warmup: 
         return pool.apply(_child, ((recipe, frames_recipe, warmup),))
 
 
-@_restoring_threads
+@torch_threads()  # a recipe's threads do not outlive the run
 def stream(recipe: TrackerRecipe, n: int, frames_recipe: FrameRecipe | None = None, window: int = 1000,
            log=print) -> dict:
     """Track ``n`` frames (the recipe's frames looped as a back-and-forth stream) in this

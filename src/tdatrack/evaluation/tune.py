@@ -275,7 +275,8 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
     from ..models.zoo import resolve_checkpoint
     from ..tracking.tracker import resolve_device
     from .metrics import check_protocol, evaluate_tracker
-    from .runner import TrackerSpec, _worker_init, is_finished, torch_threads, worker_pool
+    from ..threads import torch_threads
+    from .runner import TrackerSpec, _worker_init, is_finished, worker_pool
 
     if metric not in METRICS:
         raise TdaError(f"--metric must be one of {', '.join(METRICS)}, got {metric!r}")

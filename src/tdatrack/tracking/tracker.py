@@ -143,6 +143,12 @@ class Tracker:
         prepare = getattr(self.engine, "prepare", None)
         return prepare(crop) if prepare is not None else self._to_tensor(crop)
 
+    def _template_crop(self, image: np.ndarray, center, w: float, h: float) -> tuple[np.ndarray, int]:
+        """The template crop of a w x h box at ``center`` (init's and the template update's), and
+        the side of the image square it was cut from."""
+        s_z = round(context_size(w, h, self.config.context_amount))
+        return get_subwindow(image, center, self.geometry.exemplar_size, s_z, self.pad), s_z
+
     def _search_size(self, size, image_shape) -> float:
         c = self.config
         s_z = context_size(size[0], size[1], c.context_amount)
@@ -158,9 +164,8 @@ class Tracker:
         geo = self.geometry
         self.center = np.array([x + w / 2, y + h / 2], dtype=np.float64)
         self.size = np.array([w, h], dtype=np.float64)
-        self.s_z0 = round(context_size(w, h, self.config.context_amount))
         self.pad = channel_mean(image)
-        z = get_subwindow(image, self.center, geo.exemplar_size, self.s_z0, self.pad)
+        z, self.s_z0 = self._template_crop(image, self.center, w, h)
         s_x = self.s_z0 * geo.instance_size / geo.exemplar_size
         x0 = get_subwindow(image, self.center, geo.instance_size, round(s_x), self.pad)
         zt, xt = self._input(z), self._input(x0)
@@ -238,19 +243,17 @@ class Tracker:
     def _update_template(self, image: np.ndarray, box) -> None:
         """Blend the template features of ``box`` into the running average and correlate the
         next frames with the anchored mix of it and the first template (``track.template_rate``)."""
-        c, geo = self.config, self.geometry
         x, y, w, h = box
-        s_z = round(context_size(w, h, c.context_amount))
-        z = get_subwindow(image, (x + w / 2, y + h / 2), geo.exemplar_size, s_z, self.pad)
+        zt = self._input(self._template_crop(image, (x + w / 2, y + h / 2), w, h)[0])
         if self.engine is None:
-            zf = self.model.template_features(self._to_tensor(z))
+            zf = self.model.template_features(zt)
         else:
             template = getattr(self.engine, "template", None)
             if template is None:
                 raise TdaError(f"track.template_rate: the {type(self.engine).__name__} engine cannot "
                                f"compute template features (set track.template_rate to null)")
-            zf = template(self._input(z))
-        r, a = c.template_rate, c.template_weight
+            zf = template(zt)
+        r, a = self.config.template_rate, self.config.template_weight
         self._zavg = (1 - r) * self._zavg + r * _plain(zf)
         self.state = dataclasses.replace(self.state, zf=(1 - a) * self._zf0 + a * self._zavg)
 
