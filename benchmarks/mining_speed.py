@@ -9,9 +9,18 @@ here; the compute is the same), when transformers is installed — Swin-T Ground
 OWLv2 B/16 at their processors' default input sizes.
 
     python benchmarks/mining_speed.py [--frames 1000] [--objects 20] [--rounds 3] [--no-hf]
+    python benchmarks/mining_speed.py --offline   # the offline association and gap filling
     python benchmarks/figures.py      # renders benchmarks/results/mining_speed.json into the documents
 
 Prints the timings and writes them to ``benchmarks/results/mining_speed.json`` (``--out``).
+
+``--offline`` times ``--association offline`` on the same scene instead (with the frames:
+appearance and camera shift; without them: motion only), interleaved with ours, and the gap
+filling of its trajectories, in frames per second per object (one object followed through
+one gap frame, forwards and backwards together, the trackers' inits included), for each
+single-object tracker that can run here; also on real 1920x1080 night frames (person11, the
+offline detector's boxes of its first frame as the gaps' ends). It writes
+``benchmarks/results/mining_speed_offline.json``.
 """
 
 from __future__ import annotations
@@ -30,6 +39,8 @@ sys.path.insert(0, str(HERE.parent / "src"))
 from tdatrack.evaluation.speed import cpu_model  # noqa: E402
 from tdatrack.mining.association import AssociationConfig, Associator  # noqa: E402
 from tdatrack.mining.detectors import Detections  # noqa: E402
+from tdatrack.mining.gapfill import GapFillConfig, GapFiller, find_nanotrack  # noqa: E402
+from tdatrack.mining.offline import OfflineAssociator, OfflineConfig  # noqa: E402
 from tdatrack.mining.trajectories import PostConfig, postprocess  # noqa: E402
 from tdatrack.provenance import write_result  # noqa: E402
 
@@ -80,6 +91,156 @@ def time_association(images, dets, cfg, use_images):
     postprocess(a.finish(), (images[0].shape[1], images[0].shape[0]), PostConfig(), a.camera, a.leftovers)
     t2 = time.perf_counter()
     return len(dets) / (t1 - t0), (t2 - t1) * 1000
+
+
+def time_offline(images, dets, cfg, use_images):
+    """(association frames/s, trajectories' ms for the whole video, the trajectories)."""
+    a = OfflineAssociator(cfg)
+    t0, c0 = time.perf_counter(), time.process_time()
+    for img, d in zip(images, dets):
+        a.update(d, img if use_images else None)
+    t1 = time.perf_counter()
+    trajs = a.trajectories((images[0].shape[1], images[0].shape[0]), len(dets))
+    t2, c2 = time.perf_counter(), time.process_time()
+    # the association's throughput counts the whole job: tracklets, linking and trajectories;
+    # also per second of the process's CPU time (all its threads), which the other work on a
+    # shared machine does not change
+    return len(dets) / (t2 - t0), (t2 - t1) * 1000, trajs, len(dets) / max(c2 - c0, 1e-9)
+
+
+def time_gapfill(trajs, images, tracker, model_dir):
+    """Gap filling of ``trajs`` over ``images``: (frames/s per object, gaps, gap frames, tracked)."""
+    import copy
+
+    filler = GapFiller(GapFillConfig(tracker=tracker, model_dir=model_dir))
+    st = filler.fill(copy.deepcopy(trajs), enumerate(images))
+    return st.fps, st.gaps, st.frames, st.tracked, st.cpu_fps
+
+
+def real_gap_trajectories(frames, boxes, gap):
+    """Synthetic gaps on real frames: each box held still, detected at both ends of a
+    ``gap``-frame hole (the filler tracks it across)."""
+    from tdatrack.mining.offline import DETECTED, INTERPOLATED, OfflineTrajectory
+
+    n = len(frames)
+    out = []
+    for k, b in enumerate(boxes):
+        f = np.arange(n)
+        src = np.full(n, INTERPOLATED)
+        src[:1] = src[-1:] = DETECTED
+        out.append(OfflineTrajectory(k + 1, f, np.tile(b, (n, 1)), np.full(n, 0.5), src == DETECTED, 0,
+                                     source=src, confidence=0.5))
+    return out
+
+
+
+def _echo(lines: list[str]):
+    """A print that echoes and keeps every line for the result file."""
+    import builtins
+
+    def echo(*a):
+        text = " ".join(str(x) for x in a)
+        lines.append(text)
+        builtins.print(text, flush=True)
+    return echo
+
+
+def _scene_header(args, what: str, echo):
+    """The timed scene, its detections a frame, and its description as the report's first line."""
+    import cv2
+
+    images, dets = scene(args.frames, args.objects)
+    per_frame = float(np.mean([len(d) for d in dets]))
+    echo(f"{what}, {args.objects} objects, {args.frames} frames of 640x360 "
+         f"({per_frame:.1f} detections a frame), {cpu_model()}, {os.cpu_count()} CPU cores, "
+         f"OpenCV {cv2.__version__}:")
+    return images, dets, per_frame
+
+def offline_main(args, argv) -> None:
+    import builtins
+
+    import cv2
+
+    lines = []
+    print = _echo(lines)  # noqa: A001
+    images, dets, per_frame = _scene_header(args, "offline association", print)
+    rows = [("offline", "offline association (--association offline: appearance + camera shift)", True),
+            ("offline-motion", "offline association without the frames (motion only)", False)]
+    time_offline(images[:30], dets[:30], OfflineConfig(), True)
+    time_association(images[:30], dets[:30], AssociationConfig(), True)
+    res = {key: [] for key, _, _ in rows}
+    ours = []
+    trajs = None
+    for _ in range(args.rounds):
+        for key, _, use in rows:
+            fps, ms, tr, cpu = time_offline(images, dets, OfflineConfig(), use)
+            res[key].append((fps, ms, cpu))
+            if key == "offline":
+                trajs = tr
+        ours.append(time_association(images, dets, AssociationConfig(), True)[0])
+    association = []
+    for key, label, _ in rows:
+        fps = sorted(r[0] for r in res[key])
+        ms = float(np.median([r[1] for r in res[key]]))
+        cpu = float(np.median([r[2] for r in res[key]]))
+        association.append({"method": key, "label": label, "fps": float(np.median(fps)), "fps_rounds": fps,
+                            "trajectories_ms": ms, "fps_cpu": cpu})
+        print(f"  {label}: {np.median(fps):,.0f} frames/s (rounds {fps[0]:,.0f}–{fps[-1]:,.0f}), of which "
+              f"linking and trajectories {ms:.0f} ms for the whole video; {cpu:,.0f} frames per CPU second")
+    association.append({"method": "ours", "label": "ours (--association tdatrack), same rounds",
+                        "fps": float(np.median(ours)), "fps_rounds": sorted(ours)})
+    print(f"  ours (--association tdatrack), the same rounds: {np.median(ours):,.0f} frames/s")
+
+    shared = Path(os.environ.get("TDATRACK_SHARED", HERE.parent.parent / "shared"))
+    model_dir = shared / "models" / "nanotrack-v2"
+    model_dir = str(model_dir) if find_nanotrack(model_dir) else None
+    trackers = ["ncc", "kcf", "csrt", "mil"] + (["nanotrack", "nanotrack-cv"] if model_dir else [])
+    gapfill = []
+    print(f"gap filling of the offline trajectories ({sum(len(t) for t in trajs)} trajectory frames), "
+          f"frames/s per object:")
+    synthetic = trackers if not args.trackers else [t for t in trackers if t in args.trackers.split(",")]
+    for name in synthetic:
+        try:
+            fps, gaps, frames, tracked, cpu = time_gapfill(trajs, images, name, model_dir)
+        except Exception as exc:  # a tracker this OpenCV build lacks
+            print(f"  {name}: not available ({exc})")
+            continue
+        gapfill.append({"tracker": name, "frames": "640x360 synthetic", "fps_per_object": fps, "gaps": gaps,
+                        "gap_frames": frames, "tracked": tracked, "fps_per_object_cpu": cpu})
+        print(f"  {name}: {fps:,.0f} frames/s per object over {frames} gap frames of {gaps} gaps "
+              f"({tracked} tracked, passes agreeing); {cpu:,.0f} per CPU second")
+    night = shared / "data" / "night" / "person11"
+    onnx = shared / "models" / "yolox-nano" / "yolox_nano.onnx"
+    if night.is_dir() and onnx.is_file():
+        from tdatrack.mining.detectors import YoloxDetector
+
+        files = sorted(night.glob("*.jpg"))[:args.real_frames]
+        frames = [cv2.imread(str(f)) for f in files]
+        det = YoloxDetector(["person"], weights=onnx, tiles=2, score_threshold=0.01, encoder=object())
+        d = det.detect(frames[0])
+        b = d.boxes[np.argsort(-d.scores)[:1]]
+        boxes = np.concatenate([b[:, :2], b[:, 2:] - b[:, :2]], 1)
+        real = real_gap_trajectories(frames, boxes, len(frames) - 2)
+        print(f"gap filling on person11's first {len(frames)} frames (1920x1080), its best YOLOX box, "
+              f"frames/s per object:")
+        for name in trackers:
+            try:
+                fps, gaps, n, tracked, cpu = time_gapfill(real, frames, name, model_dir)
+            except Exception as exc:
+                print(f"  {name}: not available ({exc})")
+                continue
+            gapfill.append({"tracker": name, "frames": "1920x1080 person11", "fps_per_object": fps, "gaps": gaps,
+                            "gap_frames": n, "tracked": tracked, "fps_per_object_cpu": cpu})
+            print(f"  {name}: {fps:,.0f} frames/s per object over {n} gap frames; {cpu:,.0f} per CPU second")
+    figures = {"settings": {"frames": args.frames, "objects": args.objects, "rounds": args.rounds, "size": [640, 360],
+                            "detections_per_frame": per_frame, "opencv": cv2.__version__,
+                            "real_frames": args.real_frames,
+                            "note": "2 cores shared with other work while measured: a lower bound"},
+               "association": association, "gapfill": gapfill, "lines": lines}
+    out = args.out if args.out != str(HERE / "results" / "mining_speed.json") else \
+        str(HERE / "results" / "mining_speed_offline.json")
+    written = write_result(out, figures, argv=["python", "benchmarks/mining_speed.py", *argv])
+    builtins.print(f"wrote {written}")
 
 
 def stage_times(images, dets, cfg):
@@ -153,22 +314,21 @@ def main(argv=None):
     p.add_argument("--rounds", type=int, default=3, help="interleaved timing rounds (median reported)")
     p.add_argument("--no-hf", action="store_true", help="skip the Grounding DINO / OWLv2 timings")
     p.add_argument("--out", default=str(HERE / "results" / "mining_speed.json"), help="the result file")
+    p.add_argument("--offline", action="store_true",
+                   help="time the offline association and gap filling instead (mining_speed_offline.json)")
+    p.add_argument("--real-frames", type=int, default=30, help="--offline: person11 frames the gap filling runs on")
+    p.add_argument("--trackers", default=None,
+                   help="--offline: the gap fillers timed on the synthetic scene, comma-separated (default: every "
+                        "one that runs here; all of them run on person11's frames)")
     args = p.parse_args(argv)
+    if args.offline:
+        return offline_main(args, argv)
     import builtins
     import cv2
 
     lines = []
-
-    def print(*a):  # noqa: A001 - echo and keep every line for the result file
-        text = " ".join(str(x) for x in a)
-        lines.append(text)
-        builtins.print(text, flush=True)
-
-    images, dets = scene(args.frames, args.objects)
-    per_frame = float(np.mean([len(d) for d in dets]))
-    print(f"association, {args.objects} objects, {args.frames} frames of 640x360 "
-          f"({per_frame:.1f} detections a frame), {cpu_model()}, {os.cpu_count()} CPU cores, "
-          f"OpenCV {cv2.__version__}:")
+    print = _echo(lines)  # noqa: A001
+    images, dets, per_frame = _scene_header(args, "association", print)
     # (key in the result file, label, config, uses the images)
     rows = [("fast", "ours without LK points / camera motion (--association fast)",
              AssociationConfig(use_points=False, camera_motion=False), False),

@@ -29,7 +29,7 @@ from tdatrack.data.synth import synthesize  # noqa: E402
 from tdatrack.evaluation.compare import paired_comparison  # noqa: E402
 from tdatrack.evaluation.metrics import evaluate  # noqa: E402
 from tdatrack.evaluation.robustness import robustness  # noqa: E402
-from tdatrack.evaluation.runner import TrackerSpec, run_benchmark  # noqa: E402
+from tdatrack.evaluation.runner import TrackerSpec, run_trackers  # noqa: E402
 from tdatrack.provenance import write_result  # noqa: E402
 
 SETS = {"test24": (24, 9100), "test72": (72, 9200)}
@@ -74,11 +74,7 @@ def main(argv=None) -> int:
     figures = {"sets": {}, "trackers": list(specs)}
     for set_name, seqs in data.items():
         results = args.work / "results" / set_name
-        boxes = {}
-        for name, spec in specs.items():
-            run_benchmark(spec, seqs, results, name, workers=args.workers, progress=False, log=lambda *_: None,
-                          threads=1)
-            boxes[name] = {s.name: _load(results / name / f"{s.name}.txt") for s in seqs}
+        boxes = run_trackers(specs, seqs, results, workers=args.workers)
         gts = {s.name: s.gt for s in seqs}
         scores = evaluate(gts, boxes, "tda")
         per = {t: {s: v["success"] for s, v in r.per_sequence().items()} for t, r in scores.items()}
@@ -117,12 +113,6 @@ def main(argv=None) -> int:
     write_result(args.json, figures, argv=["python", "benchmarks/shipped_scores.py", *(argv or sys.argv[1:])])
     print(f"wrote {args.json}")
     return 0
-
-
-def _load(path: Path):
-    import numpy as np
-
-    return np.loadtxt(path, delimiter=",").reshape(-1, 4)
 
 
 if __name__ == "__main__":

@@ -12,17 +12,35 @@ import argparse
 import sys
 
 from tdatrack.config import to_yaml
-from tdatrack.models.checkpoint import load_checkpoint
+from tdatrack.models.checkpoint import checkpoint_format, load_checkpoint
+from tdatrack.models.nanotrack import FORMAT as NANOTRACK_FORMAT
+from tdatrack.models.nanotrack import read_nanotrack
+from tdatrack.models.tdanano import FORMAT as TDANANO_FORMAT
+from tdatrack.models.tdanano import TDANanoConfig, read_tdanano
 from tdatrack.models.zoo import shipped_models
+from tdatrack.tracking.nano_tracker import NanoTrackConfig
+
+
+def _indented(name: str, text: str) -> str:
+    return f"{name}:\n" + "".join(f"  {line}\n" for line in text.splitlines())
 
 
 def render(name: str) -> str:
     """The YAML text for the shipped model ``name``."""
     path = shipped_models()[name]
+    head = (f"# {name}: the config {path.name} records (written by benchmarks/write_weights_yaml.py; the\n"
+            f"# checkpoint is what the tracker reads). `tdatrack info {name}` shows it with its provenance.\n")
+    fmt = checkpoint_format(path)
+    if fmt == NANOTRACK_FORMAT:  # NanoTrack v2: the tracker's settings only (its network is fixed)
+        _, config, _ = read_nanotrack(path)
+        return head + _indented("track", to_yaml(NanoTrackConfig.from_dict(config, str(path))))
+    if fmt == TDANANO_FORMAT:  # TDA-Nano: its temporal parts, then the tracker's settings
+        _, info = read_tdanano(path)
+        model = TDANanoConfig.from_dict(info.get("model", {}), str(path))
+        track = NanoTrackConfig.from_dict(info.get("config", {}), str(path))
+        return head + _indented("model", to_yaml(model)) + _indented("track", to_yaml(track))
     _, config, _ = load_checkpoint(path)
-    return (f"# {name}: the config {path.name} records (written by benchmarks/write_weights_yaml.py; the\n"
-            f"# checkpoint is what the tracker reads). `tdatrack info {name}` shows it with its provenance.\n"
-            + to_yaml(config))
+    return head + to_yaml(config)
 
 
 def main(argv=None) -> int:

@@ -43,3 +43,13 @@ def write_detections(root: Path, video: str, gt: np.ndarray, miss_every: int = 0
                 lines.append(f"{b[0]:.2f},{b[1]:.2f},{b[0] + b[2]:.2f},{b[1] + b[3]:.2f},{score},1\n")
         name = names[t] if names else f"{t + 1:06d}"
         (d / f"{name}.txt").write_text("".join(lines))
+
+
+def three_videos(root: Path) -> dict[str, np.ndarray]:
+    """Three frame-folder videos under root/videos (a and c with two objects, b with one) and
+    detections from their ground truth under root/dets (video a missing every fifth frame)."""
+    gts = {}
+    for i, name in enumerate(("a", "b", "c")):
+        gts[name] = make_video(root / "videos" / name, n_frames=20, objects=2 if name != "b" else 1, seed=i)
+        write_detections(root / "dets", name, gts[name], miss_every=5 if name == "a" else 0)
+    return gts

@@ -11,7 +11,7 @@ from tdatrack.data.synth import Scene
 from tdatrack.evaluation.metrics import per_frame
 from tdatrack.models.checkpoint import load_checkpoint
 from tdatrack.models.network import TCTrackNet
-from tdatrack.models.zoo import resolve_checkpoint, shipped_models
+from tdatrack.models.zoo import DEFAULT_TCTRACK, resolve_checkpoint, shipped_models
 from tdatrack.tracking.tracker import Tracker
 
 
@@ -35,7 +35,8 @@ def _mean_iou(tracker, clip):
 def test_shipped_models_load_by_name():
     models = shipped_models()
     assert {"tda-tiny", "baseline-tiny"} <= set(models)
-    assert resolve_checkpoint(None) == models["tda-tiny"]  # the default of track and test
+    # the TCTrack family's default (export, tune); track, test and demo default to tda-nano
+    assert resolve_checkpoint(None, default=DEFAULT_TCTRACK) == models["tda-tiny"]
     clip = _day_clip()
     # the same network untrained, with the same tracking values, as the reference
     _, cfg, _ = load_checkpoint(models["tda-tiny"])
@@ -53,9 +54,9 @@ def test_demo_writes_video_plots_and_scores(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out), "--frames", "30", "--size", "320x180"]) == 0
     printed = capsys.readouterr().out
-    assert "tda-tiny" in printed and "baseline-tiny" in printed and "CSRT" in printed
+    assert all(n in printed for n in ("tda-nano", "baseline-nano", "nanotrack", "CSRT"))
     scores = json.loads((out / "scores.json").read_text())
-    assert set(scores["trackers"]) == {"tda-tiny", "baseline-tiny", "CSRT", "KCF"}
+    assert set(scores["trackers"]) == {"tda-nano", "baseline-nano", "nanotrack", "CSRT", "KCF"}
     # each reported success is the textbook one-pass AUC of the boxes the demo wrote: the mean over
     # the 21 thresholds 0, 0.05 ... 1 of the share of frames whose IoU exceeds it, a frame with an
     # invalid GT (w or h not positive) failing at every threshold, as the vision4robotics toolkit has it
@@ -73,8 +74,9 @@ def test_demo_writes_video_plots_and_scores(tmp_path, capsys):
         iou[valid] = np.clip(inter / (g[:, 2] * g[:, 3] + b[:, 2] * b[:, 3] - inter), 0, 1)
         want = np.mean([(iou > t).mean() for t in np.arange(0, 1.05, 0.05)])
         assert r["success"] == pytest.approx(want, abs=1e-12), name
-    # the shipped model follows the car through the clip (a lost target scores near 0)
-    assert scores["trackers"]["tda-tiny"]["success"] > 0.4, scores["trackers"]["tda-tiny"]
+    # the shipped models follow the target through the clip (a lost target scores near 0)
+    for name in ("tda-nano", "nanotrack"):
+        assert scores["trackers"][name]["success"] > 0.4, (name, scores["trackers"][name])
     assert (out / "demo.mp4").stat().st_size > 10_000
     assert any((out / "plots").glob("*.png"))
 

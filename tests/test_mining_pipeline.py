@@ -8,17 +8,13 @@ import pytest
 from tdatrack.cli import main
 from tdatrack.mining.mine import MineOptions, discover_videos, finalize, mine, parse_shard, shard_videos
 
-from mining_helpers import make_video, write_detections
+from mining_helpers import make_video, three_videos, write_detections
 
 
 @pytest.fixture()
 def tiny(tmp_path):
     """Three frame-folder videos with precomputed detections from their GT."""
-    gts = {}
-    for i, name in enumerate(("a", "b", "c")):
-        gts[name] = make_video(tmp_path / "videos" / name, n_frames=20, objects=2 if name != "b" else 1, seed=i)
-        write_detections(tmp_path / "dets", name, gts[name], miss_every=5 if name == "a" else 0)
-    return tmp_path, gts
+    return tmp_path, three_videos(tmp_path)
 
 
 def _run(*args):

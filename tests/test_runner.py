@@ -130,3 +130,35 @@ def test_threads_reach_the_workers_and_the_in_process_run(tmp_path, monkeypatch)
     before = torch.get_num_threads()
     runner.run_benchmark(Spec(), [Seq()], tmp_path, workers=1, progress=False, threads=before + 1)
     assert seen == [before + 1] and torch.get_num_threads() == before
+
+
+def test_run_trackers_returns_the_boxes_each_tracker_wrote(tmp_path):
+    """run_trackers: every named tracker over the sequences, the boxes read back from the files
+    run_benchmark wrote, and a second call runs nothing again."""
+    import cv2
+
+    from tdatrack.data.benchmarks import open_benchmark
+    from tdatrack.evaluation.runner import TrackerSpec, run_trackers
+
+    root = tmp_path / "bench"
+    d = root / "data_seq" / "a"
+    d.mkdir(parents=True)
+    lines = []
+    for i in range(6):  # a bright square moving 2 px a frame on a dark ground
+        img = np.full((90, 120, 3), 20, np.uint8)
+        img[30:50, 20 + 2 * i:40 + 2 * i] = 220
+        cv2.imwrite(str(d / f"{i + 1:06d}.jpg"), img)
+        lines.append(f"{20 + 2 * i},30,20,20")
+    (root / "anno").mkdir()
+    (root / "anno" / "a.txt").write_text("\n".join(lines) + "\n")
+    seqs = open_benchmark(root)
+    specs = {"k": TrackerSpec("peer", "kcf"), "c": TrackerSpec("peer", "csrt")}
+    boxes = run_trackers(specs, seqs, tmp_path / "res")
+    assert set(boxes) == {"k", "c"}
+    for name in specs:
+        written = np.loadtxt(tmp_path / "res" / name / "a.txt", delimiter=",")
+        assert boxes[name]["a"].shape == (6, 4) and np.array_equal(boxes[name]["a"], written)
+        assert np.allclose(boxes[name]["a"][0], [20, 30, 20, 20])  # the first frame is the given box
+    before = (tmp_path / "res" / "k" / "a.txt").stat().st_mtime_ns
+    run_trackers(specs, seqs, tmp_path / "res")
+    assert (tmp_path / "res" / "k" / "a.txt").stat().st_mtime_ns == before

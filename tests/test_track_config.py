@@ -230,6 +230,7 @@ def _writer():
 
 @pytest.mark.parametrize("name", ["tda-tiny", "baseline-tiny"])
 def test_the_yaml_beside_the_weights_is_what_the_checkpoint_holds(name):
+    """(The NanoTrack family's YAML: tests/test_shipped_nano.py.)"""
     path = shipped_models()[name]
     target = path.with_suffix(".yaml")
     assert target.read_text() == _writer().render(name), "run python benchmarks/write_weights_yaml.py"
@@ -242,8 +243,8 @@ def test_the_yaml_beside_the_weights_is_what_the_checkpoint_holds(name):
 def test_the_shipped_weights_are_the_published_files():
     """The checkpoints themselves did not change: their sha256 are the ones the README lists."""
     text = (ROOT / "src" / "tdatrack" / "weights" / "README.md").read_text()
-    listed = dict(re.findall(r"([\w-]+\.pt) `([0-9a-f]{64})`", text))
-    assert set(listed) == {"tda-tiny.pt", "baseline-tiny.pt"}
+    listed = dict(re.findall(r"([\w-]+\.(?:pt|safetensors)) `([0-9a-f]{64})`", text))
+    assert set(listed) == {p.name for p in shipped_models().values()}
     for name, digest in listed.items():
         assert hashlib.sha256((ROOT / "src" / "tdatrack" / "weights" / name).read_bytes()).hexdigest() == digest
 

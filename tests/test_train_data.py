@@ -416,7 +416,9 @@ def _mine(tmp_path, out, crops=True):
         gt = make_video(tmp_path / "train_clip" / name, n_frames=14, objects=2 if i == 0 else 1, seed=i)
         write_detections(tmp_path / "dets", name, gt)
     mine(discover_videos([tmp_path / "train_clip"]), out,
-         MineOptions(prompt="car", detector="precomputed", detections=str(tmp_path / "dets"), crops=crops),
+         # the online association: these tests are about the output's layout, not the association
+         MineOptions(prompt="car", detector="precomputed", detections=str(tmp_path / "dets"), crops=crops,
+                     association="tdatrack"),
          progress=False, log=lambda *_: None)
     return json.loads((out / "train.json").read_text())
 

@@ -1,5 +1,6 @@
 """`tdatrack demo`: a synthetic night clip tracked by the shipped TDA model beside its
-day-only baseline and the OpenCV peers; writes the annotated video, plots and scores."""
+day-only baseline, their base (NanoTrack v2) and the OpenCV peers; writes the annotated video,
+plots and scores."""
 
 from __future__ import annotations
 
@@ -9,16 +10,21 @@ from ..errors import TdaError
 from .common import parse_size
 
 
+# the TDA model, its day baseline (the same training without the adaptation) and their base
+DEMO_MODELS = ("tda-nano", "baseline-nano", "nanotrack")
+
+
 def register(sub) -> None:
     p = sub.add_parser("demo", help="track a synthetic night clip with the shipped models and peers",
                        description="Synthesise a night UAV clip (needs nothing but the package), track it with "
-                                   "tda-tiny, baseline-tiny, CSRT and KCF, and write OUT/demo.mp4, the success "
+                                   "the shipped tda-nano, baseline-nano and nanotrack, CSRT and KCF, and write OUT/demo.mp4, the success "
                                    "and precision plots and the scores.")
     p.add_argument("--out", default="tdatrack-demo", help="output folder (default: ./tdatrack-demo)")
     p.add_argument("--frames", type=int, default=150, help="clip length")
     p.add_argument("--seed", type=int, default=7, help="scene seed")
     p.add_argument("--size", default="640x360", help="frame size WxH")
-    p.add_argument("--checkpoint", action="append", help="models to run (default: tda-tiny and baseline-tiny)")
+    p.add_argument("--checkpoint", action="append",
+                   help="a model to run, repeat for several (default: tda-nano, baseline-nano and nanotrack)")
     p.add_argument("--peers", default="csrt,kcf", help="OpenCV peers, comma-separated ('' for none)")
     p.set_defaults(func=run)
 
@@ -37,7 +43,7 @@ def run(args) -> int:
     w, h = parse_size(args.size)
     if args.frames < 10:
         raise TdaError("--frames must be at least 10")
-    ckpts = args.checkpoint or [n for n in ("tda-tiny", "baseline-tiny") if n in shipped_models()]
+    ckpts = args.checkpoint or [n for n in DEMO_MODELS if n in shipped_models()]
     if not ckpts:
         raise TdaError("no shipped model is installed and no --checkpoint given")
     paths = [resolve_checkpoint(c) for c in ckpts]  # a bad name fails before anything is written

@@ -13,7 +13,7 @@ def register(sub) -> None:
                     "(search crop + state -> raw maps + next state), a float16 variant, optionally an "
                     "int8 one, and tdatrack-onnx.json (geometry, hyper-parameters, shapes). Run them with "
                     "`tdatrack track/test --backend onnx --onnx DIR`, or with TensorRT (docs/deploy.md).")
-    p.add_argument("--checkpoint", default=None, help="checkpoint path or shipped model name (default: tda-tiny)")
+    p.add_argument("--checkpoint", default=None, help="checkpoint path or shipped model name (default: tda-tiny; the TCTrack family only)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--opset", type=int, default=17, help="ONNX opset (at least 17; default 17)")
     p.add_argument("--no-fp16", action="store_true", help="skip the float16 variant")
@@ -65,12 +65,12 @@ def _calibration(args):
 def run(args) -> int:
     from ..export.onnx import export_onnx
     from ..models.checkpoint import build_model, load_checkpoint
-    from ..models.zoo import resolve_checkpoint
+    from ..models.zoo import DEFAULT_TCTRACK, resolve_checkpoint
 
     if args.opset < 17:
         raise TdaError(f"--opset must be at least 17, got {args.opset}")
     calibration = _calibration(args)
-    path = resolve_checkpoint(args.checkpoint)
+    path = resolve_checkpoint(args.checkpoint, default=DEFAULT_TCTRACK)
     state, cfg, _ = load_checkpoint(path)
     model = build_model(state, cfg, str(path))
     meta = export_onnx(model, cfg.track, args.out, opset=args.opset, fp16=not args.no_fp16, int8=args.int8,

@@ -38,12 +38,26 @@ def register(sub) -> None:
     p.add_argument("--tiles", type=int, default=1, choices=[1, 2, 3],
                    help="yolox: also detect on a KxK grid of overlapping tiles, for small far objects (K+1 "
                         "squared-ish times slower; default 1: the whole frame only)")
-    p.add_argument("--association", default="tdatrack", choices=["tdatrack", "full-lk", "fast", "official"],
-                   help="tdatrack: Kalman + LK points + camera motion + post-processing (LK on 160-px frames); "
+    p.add_argument("--association", default="offline", choices=["offline", "tdatrack", "full-lk", "fast", "official"],
+                   help="offline (the default): the whole video at once — tracklets born from runs of consistent "
+                        "detections however low their scores, crossings decided by the whole approach and "
+                        "departure, tracklets linked across gaps by motion and appearance, kept by a confidence "
+                        "of the whole track, gaps tracked forwards and backwards (--gapfill); train.json and the "
+                        "crops keep only trusted frames. The online ones: "
+                        "tdatrack: Kalman + LK points + camera motion + post-processing (LK on 160-px frames); "
                         "full-lk: the same with the LK pass at 640 px, 15x15 windows, every point checked "
                         "forward-backward (the shipped models' mining; slower); fast: without the LK points "
                         "and camera motion; official: the reference recipe (IoU ByteTrack, Kalman unused, "
                         "no post-processing)")
+    p.add_argument("--gapfill", default="ncc", choices=["ncc", "kcf", "csrt", "mil", "nanotrack", "nanotrack-cv", "none"],
+                   help="--association offline: the single-object tracker that follows objects across missed "
+                        "detections, forwards and backwards (ncc: template matching, no model, the fastest; kcf, "
+                        "csrt, mil: OpenCV's; nanotrack: the project's NanoTracker on NanoTrack's ONNX files, "
+                        "nanotrack-cv: OpenCV's on the same files; none: gaps interpolated and left out of "
+                        "training)")
+    p.add_argument("--gapfill-model", metavar="DIR",
+                   help="NanoTrack's ONNX files for --gapfill (default: $TDATRACK_SHARED/models/nanotrack-v2 "
+                        "when present)")
     p.add_argument("--min-length", type=int, default=10, help="shortest trajectory kept, in frames (default 10)")
     p.add_argument("--max-gap", type=int, default=60,
                    help="longest gap inside a trajectory that is interpolated, in frames (default 60)")
@@ -98,6 +112,16 @@ def run(args) -> int:
         raise TdaError("--detector yolox needs --weights MODEL.onnx")
     if args.prompt is not None and not args.prompt.strip():
         raise TdaError("--prompt is empty: give at least one phrase, e.g. --prompt 'person.car'")
+    gapfill_model = args.gapfill_model
+    if args.association == "offline" and args.gapfill.startswith("nanotrack") and gapfill_model is None:
+        import os
+        from pathlib import Path
+
+        shared = os.environ.get("TDATRACK_SHARED")
+        if shared and (Path(shared) / "models" / "nanotrack-v2").is_dir():
+            gapfill_model = str(Path(shared) / "models" / "nanotrack-v2")
+    if args.gapfill.startswith("nanotrack") and args.association == "offline" and gapfill_model is None:
+        raise TdaError(f"--gapfill {args.gapfill} needs --gapfill-model DIR (NanoTrack's ONNX files)")
     shard = parse_shard(args.shard)
     videos = discover_videos(args.videos)
     opts = MineOptions(prompt=args.prompt, detector=args.detector, weights=args.weights, detections=args.detections,
@@ -106,7 +130,7 @@ def run(args) -> int:
                        association=args.association,
                        min_length=args.min_length, max_gap=args.max_gap, extrapolate=args.extrapolate,
                        legacy_post=args.legacy_post, crops=not args.no_crops, save_detections=args.save_detections,
-                       gt=args.gt, sim_seed=args.sim_seed)
+                       gt=args.gt, sim_seed=args.sim_seed, gapfill=args.gapfill, gapfill_model=gapfill_model)
     res = mine(videos, args.out, opts, shard=shard, workers=args.workers, overwrite=args.overwrite,
                progress=not args.quiet)
     where = f"shard {shard[0]}/{shard[1]}: " if shard else ""

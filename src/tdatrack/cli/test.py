@@ -12,7 +12,7 @@ def register(sub) -> None:
                                    "sequence of a benchmark. Writes RESULTS/<name>/<seq>.txt; a rerun skips "
                                    "finished sequences. Score them with `tdatrack eval`.")
     who = p.add_mutually_exclusive_group()
-    who.add_argument("--checkpoint", help="checkpoint path or shipped model name (default: tda-tiny)")
+    who.add_argument("--checkpoint", help="checkpoint path or shipped model name (default: tda-nano)")
     who.add_argument("--tracker", choices=["csrt", "kcf", "mil", "nanotrack", "vittrack"], help="an OpenCV peer")
     p.add_argument("--model-dir", help="folder with the NanoTrack / ViTTrack ONNX files")
     p.add_argument("--root", required=True, help="benchmark root folder")

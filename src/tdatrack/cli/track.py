@@ -13,7 +13,7 @@ def register(sub) -> None:
     p = sub.add_parser("track", help="track one object in a video, frame folder or camera",
                        description="Track one object. The first frame's box comes from --init "
                                    "(or is drawn with the mouse when --show is given without --init).")
-    p.add_argument("--checkpoint", default=None, help="checkpoint path or shipped model name (default: tda-tiny)")
+    p.add_argument("--checkpoint", default=None, help="checkpoint path or shipped model name (default: tda-nano)")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--video", help="video file")
     src.add_argument("--frames", help="folder of frames (sorted by name)")

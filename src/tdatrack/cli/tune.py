@@ -13,7 +13,7 @@ def register(sub) -> None:
                     "candidates by --metric. key=v1,v2,... gives a grid; key=low:high (or low:high:log) a range "
                     "for random search with --trials N. The checkpoint's own values are always trial 0. Resumable: "
                     "a rerun skips finished trials. Tune on sequences your test set does not contain.")
-    p.add_argument("--checkpoint", help="checkpoint path or shipped model name (default: tda-tiny)")
+    p.add_argument("--checkpoint", help="checkpoint path or shipped model name (default: tda-tiny; the TCTrack family only)")
     p.add_argument("--root", required=True, help="validation benchmark folder")
     p.add_argument("--dataset", default=None, help="dataset name (default: detected from the layout)")
     p.add_argument("--space", action="append", required=True, metavar="KEY=VALUES",

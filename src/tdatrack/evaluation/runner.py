@@ -199,3 +199,17 @@ def run_benchmark(spec: TrackerSpec, sequences: list[Sequence], out: str | Path,
     fps = [v for v in speeds.values() if v > 0]
     return {"out": str(out), "sequences": len(sequences), "ran": len(results),
             "mean_fps": float(np.mean(fps)) if fps else 0.0, "per_sequence_fps": speeds}
+
+
+def run_trackers(specs: dict[str, TrackerSpec], sequences: list[Sequence], out: str | Path, workers: int = 1,
+                 threads: int | None = 1) -> dict[str, dict[str, np.ndarray]]:
+    """Each named tracker of ``specs`` over ``sequences`` (:func:`run_benchmark`, quietly; finished
+    sequences are not run again), and the boxes it wrote: ``{name: {sequence: (N, 4) x, y, w, h}}``
+    -- what a benchmark script evaluates."""
+    boxes = {}
+    for name, spec in specs.items():
+        run_benchmark(spec, sequences, out, name, workers=workers, progress=False, log=lambda *_: None,
+                      threads=threads)
+        boxes[name] = {s.name: np.loadtxt(result_path(Path(out) / name, s.name), delimiter=",").reshape(-1, 4)
+                       for s in sequences}
+    return boxes

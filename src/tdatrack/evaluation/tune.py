@@ -34,7 +34,7 @@ from ..devices import resolve_device
 from ..errors import TdaError
 from ..fileio import atomic_write_text
 from ..models.checkpoint import load_checkpoint, save_checkpoint
-from ..models.zoo import resolve_checkpoint
+from ..models.zoo import DEFAULT_TCTRACK, resolve_checkpoint
 from ..threads import torch_threads
 from . import runner
 from .metrics import check_protocol, evaluate_tracker
@@ -263,7 +263,7 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
     check_protocol(protocol)
     if not sequences:
         raise TdaError("no sequences to tune on")
-    path = str(resolve_checkpoint(checkpoint))
+    path = str(resolve_checkpoint(checkpoint, default=DEFAULT_TCTRACK))
     own = load_checkpoint(path)[1].track
     resolve_device(device)  # a bad --device fails here, not in a worker
     # a trial is a whole set of tunable values (the unsearched ones the checkpoint's), so searches
@@ -333,7 +333,7 @@ def tune(checkpoint: str, sequences, space: list[Dimension], out: str | Path, *,
 
 def save_tuned(checkpoint: str, params: dict[str, float], target: str | Path, note: dict | None = None) -> Path:
     """A copy of ``checkpoint`` whose recorded tracking hyper-parameters are ``params``."""
-    state, config, meta = load_checkpoint(resolve_checkpoint(checkpoint))
+    state, config, meta = load_checkpoint(resolve_checkpoint(checkpoint, default=DEFAULT_TCTRACK))
     config = dataclasses.replace(config, track=override(config.track, params))
     return save_checkpoint(target, state, config, {**meta, "tuned": {"params": params, **(note or {})}})
 

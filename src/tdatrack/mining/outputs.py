@@ -17,6 +17,7 @@ from ..errors import TdaError
 from ..fileio import atomic_write_bytes, atomic_write_text, replace_dir
 from ..tracking.draw import draw_box
 from .discovery import VideoFrames, VideoInput
+from .offline import trusted
 from .trajectories import Trajectory
 
 CROP_SIZE, EXEMPLAR, CONTEXT = 511, 127, 0.5
@@ -67,6 +68,14 @@ def display_thumbnail(image, width: int):
     return thumb, width / w, mean < 70
 
 
+def training_frames(t: Trajectory) -> np.ndarray:
+    """Which of a trajectory's frames go into the training index and crops: all of them, or, for
+    one with a per-frame provenance (``source``: the offline association), the trusted ones
+    (``offline.trusted``: detected, or tracked with the two passes agreeing)."""
+    src = getattr(t, "source", None)
+    return np.ones(len(t.frames), bool) if src is None else trusted(src)
+
+
 def track_color(track_id: int) -> tuple[int, int, int]:
     r, g, b = colorsys.hsv_to_rgb((track_id * 0.618034) % 1.0, 0.85, 1.0)
     return int(b * 255), int(g * 255), int(r * 255)
@@ -77,10 +86,10 @@ def crops_and_thumbnails(video: VideoInput, trajs: list[Trajectory], n_frames: i
     """The second pass over a video: every trajectory box's search crop, written to a partial
     folder (None when there is nothing to crop), and the contact sheet's thumbnails of
     ``contact_frames`` evenly spaced frames with the boxes drawn; whether they were brightened."""
-    by_frame: dict[int, list] = {}
+    by_frame: dict[int, list] = {}  # (id, box, cropped) of each trajectory through each frame
     for t in trajs:
-        for f, b in zip(t.frames, t.boxes):
-            by_frame.setdefault(int(f), []).append((t.track_id, b))
+        for f, b, keep in zip(t.frames, t.boxes, training_frames(t)):
+            by_frame.setdefault(int(f), []).append((t.track_id, b, bool(keep)))
     k = max(1, min(contact_frames, n_frames))
     sample = set(np.linspace(0, n_frames - 1, k).round().astype(int).tolist())
     crop_tmp = fresh_dir(out / "crop511" / f".{video.name}.partial") if (crops and trajs) else None
@@ -91,13 +100,15 @@ def crops_and_thumbnails(video: VideoInput, trajs: list[Trajectory], n_frames: i
     if crop_tmp is not None or sample:
         for i, _, image in VideoFrames(video):
             if crop_tmp is not None:
-                for tid, b in by_frame.get(i, []):
+                for tid, b, keep in by_frame.get(i, []):
+                    if not keep:
+                        continue
                     path = crop_tmp / f"{tid:02d}" / f"{i:06d}.00.x.jpg"
                     path.write_bytes(encode_image(path.suffix, search_crop(image, b)))
             if i in sample:
                 thumb, s, bright = display_thumbnail(image, THUMB_WIDTH)
                 brightened |= bright
-                for tid, b in by_frame.get(i, []):
+                for tid, b, _ in by_frame.get(i, []):
                     draw_box(thumb, np.asarray(b) * s, track_color(tid), f"{tid:02d}", 1)
                 cv2.putText(thumb, f"#{i}", (4, thumb.shape[0] - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
                             (255, 255, 255), 1, cv2.LINE_AA)
@@ -161,10 +172,12 @@ def write_contact_sheet(path: Path, sheet: np.ndarray) -> None:
 
 
 def track_index(trajs: list[Trajectory]) -> dict:
-    """train.json's entry of one video: track id "%02d" → frame "%06d" → [x1, y1, x2, y2] (0.01 px)."""
+    """train.json's entry of one video: track id "%02d" → frame "%06d" → [x1, y1, x2, y2] (0.01 px);
+    the frames of :func:`training_frames`."""
     return {f"{t.track_id:02d}": {f"{int(f):06d}": [round(float(b[0]), 2), round(float(b[1]), 2),
                                                   round(float(b[0] + b[2]), 2), round(float(b[1] + b[3]), 2)]
-                                  for f, b in zip(t.frames, t.boxes)} for t in trajs}
+                                  for f, b, keep in zip(t.frames, t.boxes, training_frames(t)) if keep}
+            for t in trajs}
 
 
 def record_failure(out: Path, video: VideoInput, exc: BaseException) -> dict:
@@ -239,7 +252,7 @@ def _report(parts, failed, missing, missing_shards) -> dict:
     hist_edges = [1, 10, 25, 50, 100, 250, 500, 1000, 10 ** 9]
     hist = {f"{a}-{b - 1}" if b < 10 ** 9 else f"{a}+": int(sum(a <= n < b for n in lengths))
             for a, b in zip(hist_edges[:-1], hist_edges[1:])}
-    return {
+    report = {
         "videos": len(parts), "frames": frames, "trajectories": len(lengths), "crops": sum(p["crops"] for p in parts),
         "frames_with_detections": sum(p["frames_with_detections"] for p in parts),
         "objects_per_class": classes, "length_histogram": hist,
@@ -249,6 +262,15 @@ def _report(parts, failed, missing, missing_shards) -> dict:
         "detector_fps": round(frames / det_t, 2) if det_t > 0 else None,
         "per_video": per_video,
     }
+    with_sources = [p for p in parts if "frames_by_source" in p]
+    if with_sources:  # the offline association: trajectory frames by provenance, and the trusted ones
+        by_source: dict[str, int] = {}
+        for p in with_sources:
+            for k, v in p["frames_by_source"].items():
+                by_source[k] = by_source.get(k, 0) + v
+        report["frames_by_source"] = by_source
+        report["trusted_frames"] = sum(p["trusted_frames"] for p in with_sources)
+    return report
 
 
 def _report_md(r: dict) -> str:
@@ -259,6 +281,10 @@ def _report_md(r: dict) -> str:
              "Objects (trajectories) per class: " + (", ".join(f"{k} {v}" for k, v in
                                                           sorted(r["objects_per_class"].items())) or "none"),
              "", "Trajectory lengths: " + ", ".join(f"{k}: {v}" for k, v in r["length_histogram"].items() if v), ""]
+    if "frames_by_source" in r:
+        lines += ["Trajectory frames by provenance: " + ", ".join(f"{k} {v}" for k, v in r["frames_by_source"].items())
+                  + f"; the training index and crops hold the {r['trusted_frames']} trusted ones (detected, or "
+                    "tracked with the forward and backward passes agreeing).", ""]
     if r["empty_videos"]:
         lines += [f"**Nothing found** (no trajectory, no crops) in: {', '.join(r['empty_videos'])}", ""]
     if r["failed_videos"]:
@@ -279,4 +305,4 @@ def _report_md(r: dict) -> str:
 
 __all__ = ["CONTEXT", "CROP_SIZE", "EXEMPLAR", "contact_sheet", "crops_and_thumbnails", "display_thumbnail",
            "encode_image", "finalize", "fresh_dir", "place_crops", "record_failure", "search_crop", "track_color",
-           "track_index", "write_contact_sheet", "write_json"]
+           "track_index", "training_frames", "write_contact_sheet", "write_json"]

@@ -12,6 +12,8 @@ from ..fileio import atomic_write_text, replace_dir
 from .association import AssociationConfig, Associator
 from .detectors import PrecomputedDetector, build_detector, write_detection_file
 from .discovery import VideoFrames, VideoInput
+from .gapfill import GapFillConfig, GapFiller
+from .offline import OfflineAssociator, OfflineConfig, provenance_strings, source_counts
 from .outputs import (contact_sheet, crops_and_thumbnails, fresh_dir, place_crops, track_index, write_contact_sheet,
                       write_json)
 from .prompts import PRESET_PROMPT, parse_prompt
@@ -30,7 +32,7 @@ class MineOptions:
     text_threshold: float | None = None
     nms_iou: float | None = None
     tiles: int = 1  # yolox: also detect on a k x k grid of overlapping tiles (small, far objects)
-    association: str = "tdatrack"
+    association: str = "offline"  # as `tdatrack mine`; or an online preset (AssociationConfig.preset)
     min_length: int = 10
     max_gap: int = 60  # post-processing: longest gap interpolated
     extrapolate: int = 10  # post-processing: frames each trajectory end may grow by
@@ -41,15 +43,48 @@ class MineOptions:
     contact_frames: int = 12
     gt: str | None = None  # simulated: the benchmark whose ground truth is corrupted
     sim_seed: int = 0  # simulated: the failure model's seed
+    # --association offline only: the gap-filling tracker (gapfill.TRACKERS) and NanoTrack's folder
+    gapfill: str = "ncc"
+    gapfill_model: str | None = None
 
     def fingerprint(self) -> dict:
-        """What the outputs depend on (not the device: results are meant to be the same)."""
+        """What the outputs depend on (not the device: results are meant to be the same). The
+        offline association's options appear only when it is chosen, so a folder mined with
+        another association before they existed resumes as it did."""
         d = asdict(self)
         d.pop("device")
-        for k in ("weights", "detections", "class_names", "gt"):
-            if d[k]:
+        if self.association != "offline":
+            for k in OFFLINE_OPTIONS:
+                d.pop(k)
+        for k in ("weights", "detections", "class_names", "gt", "gapfill_model"):
+            if d.get(k):
                 d[k] = str(Path(d[k]).resolve())
         return d
+
+
+OFFLINE_OPTIONS = ("gapfill", "gapfill_model")
+
+
+def offline_config(opts: MineOptions) -> OfflineConfig:
+    """The offline association of ``--association offline``: tracklets linked across gaps of up to
+    ``--max-gap`` frames, trajectories of at least ``--min-length``, ends grown by ``--extrapolate``."""
+    return OfflineConfig(min_length=opts.min_length, max_gap=opts.max_gap, link_gap=opts.max_gap,
+                         extrapolate=opts.extrapolate)
+
+
+_FILLER_CACHE: dict = {}
+
+
+def gap_filler_for(opts: MineOptions) -> GapFiller | None:
+    """The gap filler the options name (None: ``--gapfill none``), built once per process."""
+    if opts.gapfill == "none":
+        return None
+    key = (opts.gapfill, opts.gapfill_model, opts.device)
+    if key not in _FILLER_CACHE:
+        _FILLER_CACHE.clear()
+        _FILLER_CACHE[key] = GapFiller(GapFillConfig(tracker=opts.gapfill, model_dir=opts.gapfill_model,
+                                                     device=opts.device))
+    return _FILLER_CACHE[key]
 
 
 _DETECTOR_CACHE: dict = {}
@@ -77,7 +112,10 @@ def mine_video(video: VideoInput, opts: MineOptions, out: Path, detector=None, o
     phrases = det.phrases
     frames = VideoFrames(video)
     n_hint = len(frames)
-    associator = Associator(AssociationConfig.preset(opts.association))
+    offline = opts.association == "offline"
+    associator = (OfflineAssociator(offline_config(opts)) if offline
+                  else Associator(AssociationConfig.preset(opts.association)))
+    filler = gap_filler_for(opts) if offline else None
     official = opts.association == "official"
     kept = dict(min_length=opts.min_length, max_gap=opts.max_gap, extrapolate=opts.extrapolate)
     if official:
@@ -107,8 +145,16 @@ def mine_video(video: VideoInput, opts: MineOptions, out: Path, detector=None, o
     if n_frames == 0:
         raise TdaError(f"video {video.name!r} has no frames")
     t1 = time.perf_counter()
-    trajs = postprocess(associator.finish(), size, post, associator.camera, associator.leftovers)
-    t_post = time.perf_counter() - t1
+    gap_stats = None
+    if offline:
+        trajs = associator.trajectories(size, n_frames)
+        t_post = time.perf_counter() - t1
+        if filler is not None:  # a second pass: the gaps tracked forwards and backwards
+            gap_stats = filler.fill(trajs, VideoFrames(video))
+    else:
+        trajs = postprocess(associator.finish(), size, post, associator.camera, associator.leftovers)
+        t_post = time.perf_counter() - t1
+    t_gap = time.perf_counter() - t1 - t_post
 
     # second pass: crops and the contact sheet's thumbnails
     t2 = time.perf_counter()
@@ -142,6 +188,17 @@ def mine_video(video: VideoInput, opts: MineOptions, out: Path, detector=None, o
         "frame_count_hint": n_hint,
         "index": index,
     }
+    if offline:
+        # each frame's provenance, the trust rule's count (train.json and the crops hold the
+        # trusted frames only: detected, or tracked with the forward and backward passes agreeing)
+        counts = source_counts(trajs)
+        part["frames_by_source"] = counts
+        part["trusted_frames"] = counts["detected"] + counts["tracked"]
+        part["provenance"] = provenance_strings(trajs)
+        part["confidence"] = {f"{t.track_id:02d}": round(float(t.confidence), 4) for t in trajs}
+        part["gapfill"] = gap_stats.as_dict() if gap_stats is not None else {"tracker": "none"}
+        part["seconds"]["gapfill"] = round(t_gap, 3)
+        part["crops"] = part["trusted_frames"] if crop_tmp is not None else 0
     if isinstance(det, PrecomputedDetector):
         det.missing = 0
     write_json(out / "parts" / f"{video.name}.json", part)
@@ -149,4 +206,4 @@ def mine_video(video: VideoInput, opts: MineOptions, out: Path, detector=None, o
     return part
 
 
-__all__ = ["MineOptions", "detector_for", "mine_video"]
+__all__ = ["MineOptions", "detector_for", "gap_filler_for", "mine_video", "offline_config"]

@@ -6,11 +6,17 @@ The failure model: missed frames in runs (a two-state Markov chain, ~25 % missed
 and size jitter, scores spread low (~40 % under the 0.45 high threshold), small objects
 missed more often and scored lower, partial boxes, shifted duplicates (NMS residue), clutter
 boxes (Poisson, mostly low-scored) and one persistent false positive (a lamp).
+
+A second, simpler model, :class:`NoiseModel` / :func:`simulate_noisy` (``SimulatedDetector(...,
+noise=NoiseModel(...))``), has one knob per failure and nothing else: independent misses,
+scores from a named distribution, box jitter as a fraction of the size, and uniformly placed
+false positives. The mining benchmark sweeps it (``benchmarks/mining.py --sweep``).
 """
 
 from __future__ import annotations
 
 import zlib
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -78,16 +84,100 @@ def simulate_detections(gt: np.ndarray, size: tuple[int, int], rng: np.random.Ge
     return out
 
 
+# score distributions of NoiseModel.scores: (low, high) of a uniform draw
+SCORE_DISTRIBUTIONS = {"high": (0.6, 0.95), "low": (0.15, 0.45), "uniform": (0.15, 0.9)}
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """An independent detector's failures, one knob each: every visible object is missed with
+    probability ``miss`` in each frame (independently); its score is uniform in the range that
+    ``scores`` names (:data:`SCORE_DISTRIBUTIONS`) or in an explicit ``(low, high)``; its center
+    moves by a normal of ``jitter`` x its width (height) and each side is scaled by
+    exp(normal(0, ``jitter``)); ``fp`` false positives a frame (Poisson), uniform in the frame,
+    sized like the objects (median size x exp(normal(0, 0.4))), scored uniform in
+    [0.01, ``fp_max_score``]."""
+
+    miss: float = 0.2
+    scores: str | tuple[float, float] = "uniform"
+    jitter: float = 0.08
+    fp: float = 1.5
+    fp_max_score: float = 0.5
+
+    def __post_init__(self):
+        if not 0 <= self.miss <= 1:
+            raise TdaError(f"miss must be in [0, 1], got {self.miss}")
+        if isinstance(self.scores, str) and self.scores not in SCORE_DISTRIBUTIONS:
+            raise TdaError(f"scores must be one of {', '.join(SCORE_DISTRIBUTIONS)} or (low, high), "
+                           f"got {self.scores!r}")
+        if self.jitter < 0 or self.fp < 0:
+            raise TdaError("jitter and fp must be 0 or more")
+
+    @property
+    def score_range(self) -> tuple[float, float]:
+        if isinstance(self.scores, str):
+            return SCORE_DISTRIBUTIONS[self.scores]
+        lo, hi = self.scores
+        return float(lo), float(hi)
+
+    def describe(self) -> dict:
+        return asdict(self)
+
+
+def simulate_noisy(gt: np.ndarray, size: tuple[int, int], rng: np.random.Generator,
+                   noise: NoiseModel | None = None) -> list[Detections]:
+    """Detections of :class:`NoiseModel` from ``gt`` (T, n, 4) xywh boxes (NaN where hidden) in
+    a (W, H) frame; one :class:`Detections` (class 0) per frame, boxes clipped to the frame."""
+    noise = noise or NoiseModel()
+    gt = np.asarray(gt, float)
+    if gt.ndim == 2:
+        gt = gt[:, None]
+    T = gt.shape[0]
+    W, H = size
+    sizes = gt[..., 2:].reshape(-1, 2)
+    sizes = sizes[np.isfinite(sizes).all(1) & (sizes > 0).all(1)]
+    med = np.median(sizes, 0) if len(sizes) else np.array([W, H], float) * 0.05
+    lo, hi = noise.score_range
+    j = noise.jitter
+    out = []
+    for t in range(T):
+        b = gt[t]
+        vis = np.isfinite(b).all(1) & (b[:, 2] > 0) & (b[:, 3] > 0)
+        b = b[vis]
+        # every draw is made for every visible object, so one knob leaves the others' draws alone
+        hit = rng.random(len(b)) >= noise.miss
+        e = rng.normal(0, 1, (len(b), 4))
+        s = rng.uniform(lo, hi, len(b))
+        w, h = b[:, 2] * np.exp(j * e[:, 2]), b[:, 3] * np.exp(j * e[:, 3])
+        cx = b[:, 0] + b[:, 2] / 2 + j * e[:, 0] * b[:, 2]
+        cy = b[:, 1] + b[:, 3] / 2 + j * e[:, 1] * b[:, 3]
+        boxes = np.stack([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2], 1)[hit]
+        scores = s[hit]
+        k = rng.poisson(noise.fp)
+        if k:
+            fw, fh = [np.minimum(med[i] * np.exp(rng.normal(0, 0.4, k)), (W - 1, H - 1)[i]) for i in (0, 1)]
+            x, y = rng.uniform(0, W - fw), rng.uniform(0, H - fh)
+            boxes = np.concatenate([boxes, np.stack([x, y, x + fw, y + fh], 1)])
+            scores = np.concatenate([scores, rng.uniform(0.01, noise.fp_max_score, k)])
+        boxes = boxes.reshape(-1, 4)
+        boxes[:, 0::2] = boxes[:, 0::2].clip(0, W)
+        boxes[:, 1::2] = boxes[:, 1::2].clip(0, H)
+        out.append(Detections(boxes, scores, np.zeros(len(scores))))
+    return out
+
+
 class SimulatedDetector(Detector):
     """Detections simulated from a benchmark's ground truth (``--gt ROOT``): every frame of a
     video gets the failure model above, seeded by ``seed`` and the video's name, so the
-    output does not depend on the order, sharding or workers of a mining run."""
+    output does not depend on the order, sharding or workers of a mining run. ``noise``: a
+    :class:`NoiseModel` instead of the night failure model."""
 
     name = "simulated"
     needs_images = False
 
-    def __init__(self, phrases, gt=None, seed: int = 0, **_):
+    def __init__(self, phrases, gt=None, seed: int = 0, noise: NoiseModel | None = None, **_):
         super().__init__(phrases)
+        self.noise = noise
         if not gt:
             raise TdaError("--detector simulated needs --gt ROOT (a benchmark with ground truth)")
         self.root = Path(gt)
@@ -96,7 +186,10 @@ class SimulatedDetector(Detector):
         self._video, self._frames = None, {}
 
     def describe(self) -> dict:
-        return {"detector": self.name, "gt": str(self.root), "seed": self.seed}
+        d = {"detector": self.name, "gt": str(self.root), "seed": self.seed}
+        if self.noise is not None:
+            d["noise"] = self.noise.describe()
+        return d
 
     def check_video(self, video: str) -> None:
         if video not in self.sequences:
@@ -114,7 +207,10 @@ class SimulatedDetector(Detector):
                 raise TdaError(f"cannot read frame {seq.frames[0]}")
         h, w = image.shape[:2]
         rng = np.random.default_rng([self.seed, zlib.crc32(video.encode())])
-        dets = simulate_detections(seq.gt, (w, h), rng)
+        if self.noise is None:
+            dets = simulate_detections(seq.gt, (w, h), rng)
+        else:
+            dets = simulate_noisy(seq.gt, (w, h), rng, self.noise)
         self._video = video
         self._frames = {p.stem: d for p, d in zip(seq.frames, dets)}
 

@@ -91,7 +91,7 @@ class Trajectory:
         return len(self.frames)
 
 
-def _gauss_smooth(x: np.ndarray, sigma: float) -> np.ndarray:
+def gauss_smooth(x: np.ndarray, sigma: float) -> np.ndarray:
     """Gaussian smoothing along time with point-reflected ends, so a moving box's first and last
     frames are not pulled towards their neighbours (plain edge padding would lag them)."""
     if sigma <= 0 or len(x) < 3:
@@ -319,7 +319,7 @@ def _trajectory(frames, boxes, scores, label, cfg: PostConfig, image_size, num_f
     full, st, observed = extrapolate_ends(full, st, observed, cfg.extrapolate, image_size, num_frames, cams=cams)
     runs = np.split(np.arange(len(full)), np.flatnonzero(np.diff(full) > 1) + 1)
     for r in runs:  # smooth each contiguous run, never across a hole
-        st[r, :4] = _gauss_smooth(st[r, :4], cfg.smooth_sigma)
+        st[r, :4] = gauss_smooth(st[r, :4], cfg.smooth_sigma)
     if cams is not None:
         st[:, :4] = _camera_states(st[:, :4], cams[full], inverse=False)
     w, h = np.exp(st[:, 2]), np.exp(st[:, 3])

@@ -113,6 +113,11 @@ def checkpoint_header(path: str | Path) -> dict:
     return {k: v for k, v in raw.items() if k != "state_dict"}
 
 
+# the NanoTrack v2 family's formats (models.nanotrack, models.tdanano: they import this module,
+# so their markers are spelled here) and the names errors give them
+NANO_FAMILY = {"tdatrack-nanotrack": "NanoTrack v2", "tdatrack-tdanano": "TDA-Nano"}
+
+
 def checkpoint_format(path: str | Path) -> str | None:
     """The ``format`` marker a checkpoint file stores (``tdatrack-checkpoint``, ``tdatrack-train``,
     ``tdatrack-nanotrack``, ``tdatrack-tdanano``...), None without one (:func:`checkpoint_header`)."""
@@ -134,6 +139,10 @@ def checkpoint_from_raw(raw: Any, path: Path) -> tuple[dict[str, torch.Tensor], 
                            stored=True)
         state = {k.replace("module.", "", 1): v for k, v in raw.get("model", {}).items()}
         return state, config, {"epoch": raw.get("epoch"), "trained_with": "tdatrack train"}
+    if isinstance(raw, dict) and raw.get("format") in NANO_FAMILY:
+        raise TdaError(f"{path} is a {NANO_FAMILY[raw['format']]} checkpoint, not a TDA-Track/TCTrack one: "
+                       "track with it through tdatrack.load_tracker (tdatrack track, test, eval, demo, bench); "
+                       "this command takes the TCTrack family only")
     if not isinstance(raw, dict) or raw.get("format") != FORMAT:
         raise TdaError(f"{path} is not a tdatrack checkpoint; convert an official TDA-Track/TCTrack "
                        f"checkpoint first: tdatrack convert {path} OUT.pt")

@@ -7,7 +7,9 @@ from pathlib import Path
 from ..errors import TdaError
 
 WEIGHTS_DIR = Path(__file__).resolve().parent.parent / "weights"
-DEFAULT_MODEL = "tda-tiny"
+DEFAULT_MODEL = "tda-nano"
+# the default of what only the TCTrack family supports (ONNX export, tuning, visualisation)
+DEFAULT_TCTRACK = "tda-tiny"
 
 
 def shipped_models() -> dict[str, Path]:
@@ -20,12 +22,12 @@ def shipped_models() -> dict[str, Path]:
     return found
 
 
-def resolve_checkpoint(checkpoint: str | Path | None) -> Path:
-    """A checkpoint path, or the name of a shipped model (``None``: the default model)."""
+def resolve_checkpoint(checkpoint: str | Path | None, default: str = DEFAULT_MODEL) -> Path:
+    """A checkpoint path, or the name of a shipped model (``None``: the ``default`` one)."""
     models = shipped_models()
     if checkpoint is None:
-        if DEFAULT_MODEL in models:
-            return models[DEFAULT_MODEL]
+        if default in models:
+            return models[default]
         raise TdaError("no --checkpoint given and no shipped model is installed; "
                        "pass a checkpoint (convert official weights with `tdatrack convert`)")
     path = Path(checkpoint)

@@ -11,7 +11,7 @@ from ..errors import TdaError
 from ..models.checkpoint import checkpoint_format
 from ..models.nanotrack import FORMAT as NANOTRACK_FORMAT
 from ..models.tdanano import FORMAT as TDANANO_FORMAT
-from ..models.zoo import shipped_models
+from ..models.zoo import DEFAULT_MODEL, shipped_models
 from .nano_tracker import NanoTracker
 from .onnx_backend import PRECISIONS as ONNX_PRECISIONS
 from .onnx_backend import PROVIDERS
@@ -65,11 +65,11 @@ def _nano_tracker(fmt: str, path: Path, *, device: str | None, backend: str, pre
 def tracker_from_checkpoint(checkpoint: str | Path | None = None, *, device: str | None = None, fast: bool = True,
                             exact: bool = False, precision: str = "fp32", **track_overrides):
     """:meth:`Tracker.from_checkpoint <tdatrack.tracking.tracker.Tracker.from_checkpoint>` for
-    a checkpoint of any family: a NanoTrack or TDA-Nano one gives its
+    a checkpoint of any family (None: the default model): a NanoTrack or TDA-Nano one gives its
     :class:`~tdatrack.tracking.nano_tracker.NanoTracker` /
     :class:`~tdatrack.tracking.tdanano_tracker.TDANanoTracker` (``fast`` ignored: there is one
     engine), any other goes to ``Tracker.from_checkpoint`` with the same arguments."""
-    nano = nano_checkpoint(checkpoint)
+    nano = nano_checkpoint(DEFAULT_MODEL if checkpoint is None else checkpoint)
     if nano is not None:
         return _nano_tracker(*nano, device=device, backend="torch", precision=precision, exact=exact, threads=None,
                              provider=None, overrides=track_overrides)
@@ -105,6 +105,8 @@ def load_tracker(source: str | Path | None = None, *, device: str | None = None,
         raise TdaError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     if threads is not None and threads < 1:
         raise TdaError(f"threads must be at least 1, got {threads}")
+    if source is None and backend != "onnx":
+        source = DEFAULT_MODEL
     nano = None if source is None or Path(source).is_dir() else nano_checkpoint(source)
     if nano is not None:
         return _nano_tracker(*nano, device=device, backend=backend, precision=precision, exact=exact,

@@ -20,7 +20,7 @@ from ..devices import resolve_device as _resolve_device
 from ..errors import TdaError
 from ..geometry import Geometry, decode_loc
 from ..models.checkpoint import build_model, load_checkpoint
-from ..models.zoo import resolve_checkpoint
+from ..models.zoo import DEFAULT_TCTRACK, resolve_checkpoint
 from .backend import Engine, as_engine
 from .onnx_backend import OnnxEngine
 from .refine import CenterRefiner
@@ -99,11 +99,12 @@ class Tracker:
     @classmethod
     def from_checkpoint(cls, checkpoint: str | Path | None = None, device: str | None = None, fast: bool = True,
                         exact: bool = False, precision: str = "fp32", **track_overrides) -> "Tracker":
-        """Load a project checkpoint (a path or the name of a shipped model).
+        """Load a project checkpoint of the TCTrack family (a path or the name of a shipped model;
+        None: tda-tiny). :func:`~tdatrack.tracking.factory.load_tracker` takes either family.
 
         ``track_overrides`` replace tracking hyper-parameters, e.g. ``search={"penalty_k": 0.06}``.
         """
-        path = resolve_checkpoint(checkpoint)
+        path = resolve_checkpoint(checkpoint, default=DEFAULT_TCTRACK)
         state, cfg, _ = load_checkpoint(path)
         model = build_model(state, cfg, str(path))
         track = _override(cfg.track, track_overrides)

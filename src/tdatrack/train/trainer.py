@@ -385,6 +385,7 @@ class Trainer:
                                               "align": self.cfg.da.align if self.da else None,
                                               "discriminator": self.cfg.da.discriminator.kind if self.da else None,
                                               "train_base": self.cfg.nano.train_base,
+                                              "train_only": list(self.cfg.optim.train_only),
                                               "pretrained": self.cfg.pretrained}})
         if model_state is None:
             model_state = {k: v.detach().cpu() for k, v in self.model.state_dict().items()}
