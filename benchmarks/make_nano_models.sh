@@ -25,15 +25,21 @@ tdatrack synth data/synth-train --sequences 32 --frames 150 --domain both --size
 # both directions agreeing)
 tdatrack mine --videos data/synth-train/night/data_seq --prompt object --detector simulated \
     --gt data/synth-train/night --out data/mined --association offline
+# and the same day clips through the physical low-light camera (photon and read noise, gain,
+# black level, blur, colour cast), mined the same way
+tdatrack data darken --root data/synth-train/day --out data/dark-train --seed 100 --quiet
+tdatrack mine --videos data/dark-train/data_seq --prompt object --detector simulated \
+    --gt data/dark-train --out data/mined-dark --association offline
 # the TDA model and its day baseline: the same start (NanoTrack with zero-initialised temporal
 # parts), day data, budget and seed; only the adaptation differs
 tdatrack train --config tda-nano out=runs/tda-nano
 tdatrack train --config baseline-nano out=runs/baseline-nano
-# the candidates validation turned down (weights/README.md): the base frozen, only the temporal
-# parts trained
+# the candidates validation turned down (weights/README.md): r1, the base frozen, only the
+# temporal parts trained; r2, the night renderings alone as the target
 for m in tda baseline; do
   tdatrack train --config $m-nano out=runs/$m-r1 nano.train_base=false 'optim.train_only=[]'
 done
+tdatrack train --config tda-nano out=runs/tda-r2 'data.target=[{kind: crop_cache, root: data/mined/crop511}]'
 # the shipped files: safetensors, the training run and NanoTrack's licence and notice inside
 for m in tda-nano baseline-nano; do
   python -c "import sys; from tdatrack.models.tdanano import load_tdanano, save_tdanano; \
@@ -42,9 +48,10 @@ net, cfg, meta = load_tdanano(sys.argv[1]); save_tdanano(sys.argv[2], net, cfg, 
 done
 python "$HERE/nano_scores.py" --split val --work . --model nanotrack=runs/nanotrack.safetensors \
     --model baseline-nano=runs/baseline-nano.safetensors --model tda-nano=runs/tda-nano.safetensors \
-    --model base-r1=runs/baseline-r1/model.pt --model tda-r1=runs/tda-r1/model.pt --json nano_scores_val.json
+    --model base-r1=runs/baseline-r1/model.pt --model tda-r1=runs/tda-r1/model.pt \
+    --model tda-r2=runs/tda-r2/model.pt --json nano_scores_val.json
 python "$HERE/nano_scores.py" --split test --work . --model nanotrack=runs/nanotrack.safetensors \
     --model baseline-nano=runs/baseline-nano.safetensors --model tda-nano=runs/tda-nano.safetensors \
-    --model tda-tiny=tda-tiny --json nano_scores_test.json
+    --model tda-r2=runs/tda-r2/model.pt --model tda-tiny=tda-tiny --json nano_scores_test.json
 python "$HERE/nano_speed.py" --model nanotrack=runs/nanotrack.safetensors \
     --model tda-nano=runs/tda-nano.safetensors --json nano_speed.json

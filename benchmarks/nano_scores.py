@@ -11,7 +11,8 @@ from fixed seeds when missing (deterministic; the real ones from $TDATRACK_SHARE
 
 * ``--split val`` (the sets every choice of issue #41 was made on):
   ``synth-night`` 12 night scenes of ``tdatrack synth`` (seed 9300), ``nightsim`` 12 scenes of the
-  second generator on procedural grounds (seed 5100), ``synth-day`` the same 12 synth scenes by day;
+  second generator on procedural grounds (seed 5100), ``synth-day`` the same 12 synth scenes by day,
+  ``synth-dark`` those day scenes through the physical low-light camera (seed 9300);
 * ``--split test`` (run once the models were chosen): ``synth-night`` 24 scenes (seed 9700),
   ``nightsim`` 24 scenes (seed 5200), ``nightsim-dicm`` 12 scenes over the real low-light DICM
   photographs (seed 5300), ``dark-real`` the real day clips of the shared data (UAV123 boat1,
@@ -57,6 +58,9 @@ SPLITS = {
         "synth-night": ("synth", 12, 9300, "night"),
         "nightsim": ("nightsim", 12, 5100, "night"),
         "synth-day": ("synth", 12, 9300, "day"),
+        # the same day scenes through the physical low-light camera of `tdatrack data darken`:
+        # the kind of night that "dark-real" tests, on validation scenes
+        "synth-dark": ("synth-dark", 12, 9300, "night"),
     },
     "test": {
         "synth-night": ("synth", 24, 9700, "night"),
@@ -78,6 +82,14 @@ def build_set(work: Path, shared: Path | None, split: str, name: str) -> list | 
         if not (root / "night" / "meta.json").is_file():
             synthesize(root, sequences=n, frames=150, domain="both", size=(640, 360), seed=seed, workers=2)
         return open_benchmark(root / domain)
+    if kind == "synth-dark":
+        root = data / f"synth-dark-{seed}"
+        if not (root / "meta.json").is_file():
+            synth = data / f"synth-{seed}"
+            if not (synth / "night" / "meta.json").is_file():
+                synthesize(synth, sequences=n, frames=150, domain="both", size=(640, 360), seed=seed, workers=2)
+            darken_benchmark(synth / "day", root, seed)
+        return open_benchmark(root)
     if kind in ("nightsim", "nightsim-dicm"):
         backgrounds = None
         if kind == "nightsim-dicm":

@@ -12,6 +12,7 @@ SET_NAMES = {
     "dark-real": "real clips made dark",
     "day-real": "real clips by day",
     "synth-day": "synth by day",
+    "synth-dark": "synth by day made dark",
 }
 
 

@@ -5,7 +5,8 @@
 # (chosen on validation over the temporal parts alone: weights/README.md). They train on
 # labelled day clips (the source) and are aligned against the
 # temporal-consistent discriminator on unlabelled night clips (the target: mined night video,
-# its boxes only from `tdatrack mine`). The day baseline (baseline-nano) is this recipe with
+# its boxes only from `tdatrack mine`; and the day clips made dark by `tdatrack data darken`,
+# mined the same way). The day baseline (baseline-nano) is this recipe with
 # the adaptation off: the same start, data, budget and seed.
 # pretrained: the NanoTrack checkpoint of benchmarks/convert_nanotrack.py (its ONNX files are
 # an argument there). Reproduce with benchmarks/make_nano_models.sh.
@@ -17,8 +18,9 @@ nano:
 data:
   source:
     - {kind: frames, root: data/synth-train/day}
-  target:
+  target:  # unlabelled: night renderings, and day renderings through the physical low-light camera
     - {kind: crop_cache, root: data/mined/crop511}
+    - {kind: crop_cache, root: data/mined-dark/crop511}
   num_prev: 3
   frame_range: 30
   template: {shift: 4, scale: 0.05, blur: 0.0, color: 1.0}
