@@ -72,23 +72,25 @@ SPLITS = {
 }
 
 
+def _synth(data: Path, n: int, seed: int) -> Path:
+    """``tdatrack synth`` seed ``seed`` (day and night) under ``data``, written when missing."""
+    root = data / f"synth-{seed}"
+    if not (root / "night" / "meta.json").is_file():
+        synthesize(root, sequences=n, frames=150, domain="both", size=(640, 360), seed=seed, workers=2)
+    return root
+
+
 def build_set(work: Path, shared: Path | None, split: str, name: str) -> list | None:
     """The sequences of one set (built under ``work/data`` when missing), None when its
     material (the shared data) is not there."""
     kind, n, seed, domain = SPLITS[split][name]
     data = work / "data"
     if kind == "synth":
-        root = data / f"synth-{seed}"
-        if not (root / "night" / "meta.json").is_file():
-            synthesize(root, sequences=n, frames=150, domain="both", size=(640, 360), seed=seed, workers=2)
-        return open_benchmark(root / domain)
-    if kind == "synth-dark":
+        return open_benchmark(_synth(data, n, seed) / domain)
+    if kind == "synth-dark":  # the synth day scenes through the physical low-light camera
         root = data / f"synth-dark-{seed}"
         if not (root / "meta.json").is_file():
-            synth = data / f"synth-{seed}"
-            if not (synth / "night" / "meta.json").is_file():
-                synthesize(synth, sequences=n, frames=150, domain="both", size=(640, 360), seed=seed, workers=2)
-            darken_benchmark(synth / "day", root, seed)
+            darken_benchmark(_synth(data, n, seed) / "day", root, seed)
         return open_benchmark(root)
     if kind in ("nightsim", "nightsim-dicm"):
         backgrounds = None

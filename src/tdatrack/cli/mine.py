@@ -117,11 +117,10 @@ def run(args) -> int:
         import os
         from pathlib import Path
 
-        shared = os.environ.get("TDATRACK_SHARED")
-        if shared and (Path(shared) / "models" / "nanotrack-v2").is_dir():
-            gapfill_model = str(Path(shared) / "models" / "nanotrack-v2")
-    if args.gapfill.startswith("nanotrack") and args.association == "offline" and gapfill_model is None:
-        raise TdaError(f"--gapfill {args.gapfill} needs --gapfill-model DIR (NanoTrack's ONNX files)")
+        found = Path(os.environ.get("TDATRACK_SHARED") or "/nonexistent") / "models" / "nanotrack-v2"
+        if not found.is_dir():
+            raise TdaError(f"--gapfill {args.gapfill} needs --gapfill-model DIR (NanoTrack's ONNX files)")
+        gapfill_model = str(found)
     shard = parse_shard(args.shard)
     videos = discover_videos(args.videos)
     opts = MineOptions(prompt=args.prompt, detector=args.detector, weights=args.weights, detections=args.detections,
