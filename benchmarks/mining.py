@@ -350,10 +350,9 @@ METHODS = [
      lambda: OfflineSpec(OfflineConfig(), images=False)),
     ("offline-gapfill", "offline association + gap filling (--association offline)",
      lambda: OfflineSpec(OfflineConfig(), gapfill=GAPFILL)),
-    # a candidate from the validation scenes: appearance weighing less and a wider motion gate
-    # in the linking (not the default: measured beside it)
-    ("offline-gapfill-wide-link", "offline + gap filling, appearance_weight=0.5, link_distance=3.0",
-     lambda: OfflineSpec(OfflineConfig(appearance_weight=0.5, link_distance=3.0), gapfill=GAPFILL)),
+    # the defaults before the linking's unit and evidence terms (measured beside them)
+    ("offline-gapfill-before", "offline + gap filling, the former linking (link_unit='end', link_evidence=0)",
+     lambda: OfflineSpec(OfflineConfig(link_unit="end", link_evidence=0.0), gapfill=GAPFILL)),
 ]
 
 

@@ -13,7 +13,8 @@ from tdatrack.mining.detections import Detections
 from tdatrack.mining.gapfill import GapFillConfig, GapFiller, NCCTracker, blend, make_tracker
 from tdatrack.mining.mine import MineOptions
 from tdatrack.mining.offline import (DETECTED, INTERPOLATED, TRACKED, CameraShift, OfflineAssociator, OfflineConfig,
-                                     OfflineTrajectory, associate_offline, describe_boxes, source_counts, trusted)
+                                     OfflineTrack, OfflineTrajectory, associate_offline, describe_boxes, link,
+                                     link_costs, source_counts, trusted)
 from tdatrack.mining.simulated import NoiseModel, simulate_noisy
 
 from mining_helpers import three_videos
@@ -69,6 +70,64 @@ def test_tracklets_linked_across_a_gap():
     truth = np.array([a(t) for t in ta.frames])
     assert np.abs(ta.boxes - truth).max() < 1e-3  # constant velocity: interpolation and smoothing are exact
     assert ta.track_id in (1, 2) and {t.track_id for t in trajs} == {1, 2}
+
+
+def _track(frames, boxes):
+    f = np.asarray(frames, np.int64)
+    n = len(f)
+    return OfflineTrack(f, np.asarray(boxes, float), np.full(n, 0.5), np.zeros(n, np.int64),
+                        np.zeros((n, 18), np.float32))
+
+
+def test_link_cost_by_hand_with_the_junction_sizes_and_the_evidence():
+    # A: a 40 x 40 box moving +2 px/frame in x over frames 0..19; B: from frame 25 the same motion,
+    # its first 3 boxes 10 x 40 (a sliver coming out from behind an occluder, its center at the
+    # object's), then 40 x 40 again. No appearance (zero descriptors: distance 0.5).
+    A = _track(range(20), [[2.0 * t, 100, 40, 40] for t in range(20)])
+    fb = list(range(25, 45))
+    B = _track(fb, [[2.0 * t + 15, 100, 10, 40] if t < 28 else [2.0 * t, 100, 40, 40] for t in fb])
+    gap = 6
+    for unit, evidence in (("whole", 0.0), ("whole", 1.0), ("end", 0.0)):
+        cfg = OfflineConfig(link_unit=unit, link_evidence=evidence, link_junction=3 if unit == "whole" else 0)
+        s_a = 40.0
+        # the end size B is compared by: with link_junction=3, its first 3 boxes (slivers:
+        # sqrt(10 x 40) = 20); with 0, the median of its first link_fit = 10 (7 full, 3 slivers)
+        s_b_junction = 20.0 if unit == "whole" else 40.0
+        # both lines are exact (the sliver centers lie on the object's path): no motion error
+        g = cfg.link_distance + cfg.link_growth * gap
+        expect = 2 * np.log(g / (cfg.link_distance + cfg.link_growth)) + cfg.appearance_weight * 0.5 \
+            + cfg.size_weight * abs(np.log(s_a / s_b_junction))
+        expect += evidence * 2 * -np.log(1 - np.exp(-20 / 10))
+        C = link_costs([A, B], cfg)
+        assert C[0, 1] == pytest.approx(expect, rel=1e-9, abs=1e-9), (unit, evidence)
+        assert np.isinf(C[1, 0]) and np.isinf(C[0, 0])
+    # the unit of the motion error: B2 is 12 px lower and its first 8 boxes are slivers. With
+    # "whole" the miss is in the larger of B2's junction size (20) and its tracklet's median (40):
+    # 12 / 40 sizes; with "end", in the mean of A's 40 and the median of B2's first 10 (20): 12 / 30
+    B2 = _track(fb, [[2.0 * t + 15, 112, 10, 40] if t < 33 else [2.0 * t, 112, 40, 40] for t in fb])
+    for unit, size in (("whole", 40.0), ("end", 30.0)):
+        cfg = OfflineConfig(link_unit=unit, link_evidence=0.0)
+        g = cfg.link_distance + cfg.link_growth * gap
+        expect = 4.5 * (12 / size / g) ** 2 + 2 * np.log(g / (cfg.link_distance + cfg.link_growth)) \
+            + cfg.appearance_weight * 0.5 + cfg.size_weight * np.log(40.0 / 20.0)
+        assert link_costs([A, B2], cfg)[0, 1] == pytest.approx(expect, rel=1e-9), unit
+
+
+def test_a_long_track_keeps_its_continuation_from_a_short_fragment():
+    # A (40 detections) and a 4-detection fragment F beside its last 10 frames (more than
+    # link_overlap: once F has taken C, A cannot follow) both end near where C starts, and F's line
+    # points at C's start a little better. By motion alone F takes C and A is cut off; with the
+    # evidence term (a 4-detection piece may be clutter) the long track takes it.
+    fa, ff, fc = range(40), [30, 33, 36, 39], range(46, 80)
+    A = _track(fa, [[2.0 * t, 100, 30, 30] for t in fa])
+    F = _track(ff, [[2.0 * t + 4, 101, 30, 30] for t in ff])
+    C = _track(fc, [[2.0 * t + 3, 100, 30, 30] for t in fc])
+    plain = OfflineConfig(link_unit="whole", link_evidence=0.0)
+    costs = link_costs([A, F, C], plain)
+    assert costs[1, 2] < costs[0, 2] < np.inf
+    assert sorted((len(t), int(t.frames[0])) for t in link([A, F, C], plain)) == [(4 + 34, 30), (40, 0)]
+    weighed = OfflineConfig(link_unit="whole", link_evidence=1.0)
+    assert sorted((len(t), int(t.frames[0])) for t in link([A, F, C], weighed)) == [(4, 30), (40 + 34, 0)]
 
 
 def test_a_low_score_target_is_born_and_clutter_is_not():

@@ -20,11 +20,15 @@ this one decides per *track*, once it has seen all of it:
    (end, start) pairs, ``link_rounds`` times so that chains form and their fits improve. A
    pair's cost (:func:`link_costs`) is the negative log-likelihood of its motion error — each
    side's least-squares line through its last / first ``link_fit`` detections carried over
-   the gap, the mean of the two misses, in object sizes, against a spread growing with the
-   gap (``link_distance`` + ``link_growth`` x gap is 3 spreads, the gate) — plus
-   ``size_weight`` x |log size ratio| and ``appearance_weight`` x the appearance distance of
-   the two ends (:func:`describe_boxes`: 4 x 4 cells of gray, normalised, whose dot product is
-   an NCC, and the chromaticity);
+   the gap, the mean of the two misses, in object sizes (``link_unit``: each side's larger of
+   its end size and its tracklet's median, so that an end half hidden behind an occluder is
+   not measured in its sliver), against a spread growing with the gap (``link_distance`` +
+   ``link_growth`` x gap is 3 spreads, the gate) — plus ``size_weight`` x |log size ratio| of
+   the end sizes (``link_junction``), ``appearance_weight`` x the appearance
+   distance of the two ends (:func:`describe_boxes`: 4 x 4 cells of gray, normalised, whose
+   dot product is an NCC, and the chromaticity) and, for each side, ``link_evidence`` x
+   -log(1 - exp(-n / 10)) of its n detections (a few-detection piece may be clutter: it does
+   not take a long track's continuation at equal motion cost);
 3. **the track's confidence** (:func:`confidence`), of the whole chain: its detections
    (1 - exp(-n / 10)), their mean score (square root), the smoothness of its motion
    (the detections' median distance from the smoothed path, in sizes) and the consistency of
@@ -112,6 +116,18 @@ class OfflineConfig:
     link_error: str = "mean"  # the motion error of a pair: the mean of its two extrapolations' ("min": the better)
     link_rounds: int = 3
     appearance_weight: float = 1.5  # of the appearance distance (0..1) in a link's cost
+    # the unit of a link's motion error: "whole", each side's typical size (the larger of its end's
+    # and its whole tracklet's median: an end half hidden behind an occluder is a sliver whose
+    # center moved with the hidden part, not a smaller object); "end": the end sizes alone
+    link_unit: str = "whole"
+    # the end sizes a link compares (ratio and cost) and the unit starts from: the median of the
+    # last / first link_junction detections (0: of link_fit, as the motion lines)
+    link_junction: int = 0
+    # evidence: each side pays link_evidence x -log(1 - exp(-n / 10)) for its n detections (the
+    # detection term of :func:`confidence`): a few-detection tracklet, which may be clutter or a
+    # fragment of another object, does not take a long track's continuation at the same motion
+    # cost (0: off)
+    link_evidence: float = 1.0
     max_appearance: float = 1.0  # pairs further apart in appearance are not linked (1: no limit)
     # crossings (:func:`resolve_crossings`): where two tracklets' boxes overlap (IoU ≥
     # crossing_iou) frame by frame, which continuation is whose is decided by the whole
@@ -141,6 +157,12 @@ class OfflineConfig:
     def __post_init__(self):
         if self.min_hits < 1 or self.tracklet_gap < 0 or self.link_gap < 0:
             raise TdaError("min_hits must be ≥ 1, tracklet_gap and link_gap ≥ 0")
+        if self.link_unit not in ("whole", "end"):
+            raise TdaError(f"OfflineConfig.link_unit must be 'whole' or 'end', got {self.link_unit!r}")
+        if self.link_junction < 0:
+            raise TdaError(f"OfflineConfig.link_junction must be ≥ 0, got {self.link_junction}")
+        if self.link_evidence < 0:
+            raise TdaError(f"OfflineConfig.link_evidence must be ≥ 0, got {self.link_evidence}")
 
 
 # ----------------------------------------------------------------------------- appearance
@@ -575,21 +597,24 @@ def _line(f: np.ndarray, c: np.ndarray, at: float) -> tuple[np.ndarray, np.ndarr
     return coef[1], coef[0]
 
 
-def _ends(tr: OfflineTrack, k: int):
-    """(end center, end velocity, end size, end appearance), the same for the start."""
+def _ends(tr: OfflineTrack, k: int, junction: int = 0):
+    """(end center, end velocity, end size, end appearance), the same for the start, then the
+    whole tracklet's median size."""
     k = min(len(tr), k)
     c = tr.boxes[:, :2] + tr.boxes[:, 2:] / 2
     s = np.sqrt(tr.boxes[:, 2] * tr.boxes[:, 3])
     f = tr.frames.astype(np.float64)
     e, ve = _line(f[-k:], c[-k:], f[-1])
     b, vb = _line(f[:k], c[:k], f[0])
+    j = min(len(tr), junction if junction > 0 else k)
     return (e, ve, float(np.median(s[-k:])), _mean_descriptor(tr.desc[-min(k, 5):]),
-            b, vb, float(np.median(s[:k])), _mean_descriptor(tr.desc[:min(k, 5)]))
+            b, vb, float(np.median(s[:k])), _mean_descriptor(tr.desc[:min(k, 5)]),
+            float(np.median(s)), float(np.median(s[-j:])), float(np.median(s[:j])))
 
 
 def link_costs(tracks: list[OfflineTrack], cfg: OfflineConfig) -> np.ndarray:
     """(n, n) cost of continuing track i with track j (inf: not allowed)."""
-    info = [_ends(t, cfg.link_fit) for t in tracks]
+    info = [_ends(t, cfg.link_fit, cfg.link_junction) for t in tracks]
     first = np.array([t.frames[0] for t in tracks], np.float64)
     last = np.array([t.frames[-1] for t in tracks], np.float64)
     lab = np.array([t.label for t in tracks])
@@ -605,7 +630,15 @@ def link_costs(tracks: list[OfflineTrack], cfg: OfflineConfig) -> np.ndarray:
     ok = (gap >= 1 - cfg.link_overlap) & (gap <= cfg.link_gap) & (first[None, :] > first[:, None])
     ok &= last[None, :] > last[:, None]
     ok &= (lab[:, None] == lab[None, :]) | (lab[:, None] < 0) | (lab[None, :] < 0)
-    size = 0.5 * (s_end[:, None] + s_start[None, :])
+    if cfg.link_unit == "whole":
+        # the sizes at the junction (link_junction: an end shrinking behind an occluder is
+        # compared where it meets the other side) and, as the unit, the larger of those and the
+        # whole tracklet's median
+        s_all = np.array([i[8] for i in info])
+        s_end, s_start = np.array([i[9] for i in info]), np.array([i[10] for i in info])
+        size = 0.5 * (np.maximum(s_end, s_all)[:, None] + np.maximum(s_start, s_all)[None, :])
+    else:
+        size = 0.5 * (s_end[:, None] + s_start[None, :])
     log_ratio = np.abs(np.log(s_end[:, None] / s_start[None, :]))
     ok &= log_ratio <= np.log(cfg.link_size_ratio)
     fwd = end[:, None] + vend[:, None] * gap[..., None]  # i's line carried to j's start
@@ -622,6 +655,10 @@ def link_costs(tracks: list[OfflineTrack], cfg: OfflineConfig) -> np.ndarray:
     ok &= (err <= gate) & (app <= cfg.max_appearance)
     cost = 4.5 * (err / gate) ** 2 + 2 * np.log(gate / (cfg.link_distance + cfg.link_growth)) \
         + cfg.appearance_weight * app + cfg.size_weight * log_ratio
+    if cfg.link_evidence > 0:
+        n = np.array([len(t) for t in tracks], np.float64)
+        weak = -np.log1p(-np.exp(-n / 10))  # -log(1 - exp(-n / 10))
+        cost = cost + cfg.link_evidence * (weak[:, None] + weak[None, :])
     return np.where(ok, cost, np.inf)
 
 
