@@ -30,6 +30,7 @@ import json
 import os
 import sys
 import time
+from itertools import islice
 from pathlib import Path
 
 import cv2
@@ -38,16 +39,19 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "src"))
 
+from tdatrack.data.video import list_images  # noqa: E402
 from tdatrack.evaluation.speed import cpu_model  # noqa: E402
-from tdatrack.mining.discovery import VideoInput  # noqa: E402
+from tdatrack.mining.discovery import VideoFrames, VideoInput  # noqa: E402
 from tdatrack.mining.mine import MineOptions, mine  # noqa: E402
+from tdatrack.mining.offline import SOURCE_LETTERS, SOURCES  # noqa: E402
 from tdatrack.mining.pipeline import detector_for  # noqa: E402
 from tdatrack.mining.prompts import PRESET_PROMPT  # noqa: E402
+from tdatrack.mining.trajectories import read_mot  # noqa: E402
 from tdatrack.provenance import write_result  # noqa: E402
 
 # provenance letter (offline.SOURCE_LETTERS) -> BGR colour of the frame-by-frame sheet
 COLOURS = {"d": (80, 220, 80), "t": (0, 220, 255), "i": (0, 140, 255), "e": (60, 60, 255)}
-NAMES = {"d": "detected", "t": "tracked", "i": "interpolated", "e": "extrapolated"}
+NAMES = dict(zip(SOURCE_LETTERS, SOURCES))  # letter -> provenance name
 
 
 def brighten(image: np.ndarray) -> np.ndarray:
@@ -75,20 +79,15 @@ def save_jpeg(path: Path, image: np.ndarray, max_width: int = 1100, quality: int
     return len(buf)
 
 
-def read_frames(video: VideoInput, limit: int | None) -> list[np.ndarray]:
-    if video.kind == "frames":
-        files = sorted(p for p in video.path.iterdir() if p.suffix.lower() in (".jpg", ".jpeg", ".png"))
-        files = files[:limit] if limit else files
-        return [cv2.imread(str(f)) for f in files]
-    cap = cv2.VideoCapture(str(video.path))
-    out = []
-    while limit is None or len(out) < limit:
-        ok, f = cap.read()
-        if not ok:
-            break
-        out.append(f)
-    cap.release()
-    return out
+def picked_frames(video: VideoInput, limit: int | None, step: int) -> tuple[dict[int, np.ndarray], int]:
+    """Every ``step``-th frame of the video's first ``limit`` (all: None), by 0-based index, and
+    how many frames there were (only the picked ones are held: 1080p frames are 6 MB each)."""
+    picked, n = {}, 0
+    for i, _, image in islice(VideoFrames(video), limit):
+        if i % step == 0:
+            picked[i] = image
+        n += 1
+    return picked, n
 
 
 def limited(video: VideoInput, limit: int | None, work: Path) -> VideoInput:
@@ -98,12 +97,12 @@ def limited(video: VideoInput, limit: int | None, work: Path) -> VideoInput:
     folder = work / "frames" / video.name
     if not folder.is_dir() or len(list(folder.glob("*.jpg"))) != limit:
         folder.mkdir(parents=True, exist_ok=True)
-        for i, f in enumerate(read_frames(video, limit), 1):
-            cv2.imwrite(str(folder / f"{i:06d}.jpg"), f, [cv2.IMWRITE_JPEG_QUALITY, 95])
+        for i, _, f in islice(VideoFrames(video), limit):
+            cv2.imwrite(str(folder / f"{i + 1:06d}.jpg"), f, [cv2.IMWRITE_JPEG_QUALITY, 95])
     return VideoInput(video.name, folder, "frames")
 
 
-def summarise(part: dict, tracks_file: Path) -> dict:
+def summarise(part: dict) -> dict:
     """A part file's trajectories: lengths, spans, provenance; the frames covered by any."""
     n = part["frames"]
     covered = np.zeros(n, bool)
@@ -129,20 +128,15 @@ def summarise(part: dict, tracks_file: Path) -> dict:
 
 
 def read_tracks(path: Path) -> dict[int, dict[int, np.ndarray]]:
-    """MOT lines (frame 1-based, id, x, y, w, h, ...) → id → frame (0-based) → xywh."""
-    out: dict[int, dict[int, np.ndarray]] = {}
-    for line in path.read_text().splitlines():
-        v = line.split(",")
-        if len(v) >= 6:
-            out.setdefault(int(v[1]), {})[int(v[0]) - 1] = np.array([float(x) for x in v[2:6]])
-    return out
+    """A MOT file → id → frame (0-based) → xywh."""
+    return {i: {f: b for f, b, _ in rows} for i, rows in read_mot(path).items()}
 
 
-def frame_by_frame(frames: list[np.ndarray], track: dict[int, np.ndarray], sources: dict[int, str],
-                   step: int, title: str, tile: int = 120, cols: int = 9) -> np.ndarray:
-    """Every ``step``-th frame: a crop around the trajectory's box (its last box where it has
-    none), brightened, the box coloured by its provenance; the frame number under it."""
-    picks = list(range(0, len(frames), step))
+def frame_by_frame(frames: dict[int, np.ndarray], track: dict[int, np.ndarray], sources: dict[int, str],
+                   title: str, tile: int = 120, cols: int = 9) -> np.ndarray:
+    """The picked frames (:func:`picked_frames`): a crop around the trajectory's box (its last box
+    where it has none), brightened, the box coloured by its provenance; the frame number under it."""
+    picks = sorted(frames)
     rows = -(-len(picks) // cols)
     sheet = np.full((36 + rows * (tile + 18), cols * (tile + 4) + 4, 3), 30, np.uint8)
     cv2.putText(sheet, title, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (230, 230, 230), 1, cv2.LINE_AA)
@@ -153,7 +147,7 @@ def frame_by_frame(frames: list[np.ndarray], track: dict[int, np.ndarray], sourc
         x0 += 110
     cv2.putText(sheet, "no box", (x0 + 4, 32), cv2.FONT_HERSHEY_SIMPLEX, 0.36, (150, 150, 150), 1, cv2.LINE_AA)
     known = sorted(track)
-    H, W = frames[0].shape[:2]
+    H, W = frames[picks[0]].shape[:2]
     for n, t in enumerate(picks):
         r, c = divmod(n, cols)
         y, x = 36 + r * (tile + 18), 4 + c * (tile + 4)
@@ -184,8 +178,7 @@ def frame_by_frame(frames: list[np.ndarray], track: dict[int, np.ndarray], sourc
 def stills(folder: Path, opts: MineOptions, img: Path, limit: int | None) -> dict:
     """Detections only on each still: count, classes, best score, time; one contact sheet."""
     det = detector_for(opts)
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in (".jpg", ".jpeg", ".png"))
-    files = files[:limit] if limit else files
+    files = list_images(folder)[:limit]
     rows, thumbs, failed, secs = [], [], {}, 0.0
     for f in files:
         image = cv2.imread(str(f))
@@ -265,26 +258,25 @@ def main(argv=None):
             print(f"{name}: failed: {res.failed[name]}")
             continue
         part = json.loads((out / "parts" / f"{name}.json").read_text())
-        s = summarise(part, out / "tracks" / f"{name}.txt")
+        s = summarise(part)
         s.update(prompt=prompt, wall_seconds=round(wall, 1), source=str(video.path.relative_to(shared)))
         sheet = cv2.imread(str(out / "contact" / f"{name}.png"))
         if sheet is not None:
             s["sheet"] = f"mining-{name}.jpg"
             s["sheet_bytes"] = save_jpeg(img / f"mining-{name}.jpg", sheet)
         if name == "person11" and s["best"]:
-            tracks = read_tracks(out / "tracks" / f"{name}.txt")
             best = s["best"][0]
+            track = read_tracks(out / "tracks" / f"{name}.txt")[int(best["id"])]
             prov = part["provenance"][best["id"]]
             sources = {prov["first"] + k: ch for k, ch in enumerate(prov["sources"]) if ch != "-"}
-            frames = read_frames(v, args.frames)
-            sheet = frame_by_frame(frames, tracks[int(best["id"])], sources, args.step,
+            frames, n = picked_frames(v, args.frames, args.step)
+            sheet = frame_by_frame(frames, track, sources,
                                    f"person11, trajectory {best['id']} (the most trusted frames), every {args.step}th frame")
             s["frame_by_frame"] = "mining-person11-frames.jpg"
             s["frame_by_frame_bytes"] = save_jpeg(img / "mining-person11-frames.jpg", sheet)
-            track = tracks[int(best["id"])]
             s["frame_rows"] = [[t + 1, [round(float(x), 1) for x in track[t]] if t in track else None,
-                                NAMES.get(sources.get(t, "-"), "no box")] for t in range(0, len(frames), args.step)]
-            missing = [t for t in range(len(frames)) if t not in sources]
+                                NAMES.get(sources.get(t, "-"), "no box")] for t in sorted(frames)]
+            missing = [t for t in range(n) if t not in sources]
             runs = np.split(np.asarray(missing), np.flatnonzero(np.diff(missing) > 1) + 1) if missing else []
             s["longest_missing_runs"] = [[int(r[0]) + 1, int(r[-1]) + 1] for r in runs if len(r)]
         results[name] = s

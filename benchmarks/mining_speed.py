@@ -94,7 +94,8 @@ def time_association(images, dets, cfg, use_images):
 
 
 def time_offline(images, dets, cfg, use_images):
-    """(association frames/s, trajectories' ms for the whole video, the trajectories)."""
+    """(association frames/s, trajectories' ms for the whole video, the trajectories, association
+    frames per CPU second)."""
     a = OfflineAssociator(cfg)
     t0, c0 = time.perf_counter(), time.process_time()
     for img, d in zip(images, dets):
@@ -109,7 +110,8 @@ def time_offline(images, dets, cfg, use_images):
 
 
 def time_gapfill(trajs, images, tracker, model_dir):
-    """Gap filling of ``trajs`` over ``images``: (frames/s per object, gaps, gap frames, tracked)."""
+    """Gap filling of ``trajs`` over ``images``: (frames/s per object, gaps, gap frames, tracked,
+    frames per CPU second per object)."""
     import copy
 
     filler = GapFiller(GapFillConfig(tracker=tracker, model_dir=model_dir))
@@ -117,12 +119,11 @@ def time_gapfill(trajs, images, tracker, model_dir):
     return st.fps, st.gaps, st.frames, st.tracked, st.cpu_fps
 
 
-def real_gap_trajectories(frames, boxes, gap):
-    """Synthetic gaps on real frames: each box held still, detected at both ends of a
-    ``gap``-frame hole (the filler tracks it across)."""
+def real_gap_trajectories(n, boxes):
+    """Synthetic gaps on ``n`` real frames: each box held still, detected in the first and the
+    last frame only (the filler tracks it across the n - 2 between)."""
     from tdatrack.mining.offline import DETECTED, INTERPOLATED, OfflineTrajectory
 
-    n = len(frames)
     out = []
     for k, b in enumerate(boxes):
         f = np.arange(n)
@@ -220,7 +221,7 @@ def offline_main(args, argv) -> None:
         d = det.detect(frames[0])
         b = d.boxes[np.argsort(-d.scores)[:1]]
         boxes = np.concatenate([b[:, :2], b[:, 2:] - b[:, :2]], 1)
-        real = real_gap_trajectories(frames, boxes, len(frames) - 2)
+        real = real_gap_trajectories(len(frames), boxes)
         print(f"gap filling on person11's first {len(frames)} frames (1920x1080), its best YOLOX box, "
               f"frames/s per object:")
         for name in trackers:

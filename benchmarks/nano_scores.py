@@ -115,7 +115,7 @@ def build_set(work: Path, shared: Path | None, split: str, name: str) -> list | 
             root = data / f"dark-{seed}" / src.name
             if not (root / "meta.json").is_file():
                 darken_benchmark(src, root, seed)
-            seqs += [s for s in open_benchmark(root)]
+            seqs += open_benchmark(root)
         else:
             seqs += open_benchmark(src)
     return seqs
@@ -152,7 +152,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     try:
         models = parse_models(args.model)
-        for name, path in models.items():
+        for name in models:
             if name in ("CSRT", "KCF", "MIL"):
                 raise TdaError(f"--model {name}: that name is an OpenCV peer's")
         peers = [p.strip() for p in args.peers.split(",") if p.strip()]

@@ -8,8 +8,8 @@ on a real clip, against NanoTrack itself (the base) in the same run (issue #41: 
 The frames are decoded once, before timing (a camera hands the tracker decoded frames). The
 trackers run interleaved, round after round, so a busy moment of a shared machine falls on all
 of them alike; the first round is a warm-up. Reported: the median time of one ``track`` call
-(crop, network, decoding, the temporal state's update), the 10th percentile, FPS from the
-median, and each model's median relative to the first one named. OpenCV's own
+(crop, network, decoding, the temporal state's update), the 10th and 90th percentiles, FPS from
+the median, and each model's median relative to the first one named. OpenCV's own
 ``cv2.TrackerNano`` on the same ONNX files is timed beside them when the shared models are
 there. The result file records the CPU, its flags and the load average (tdatrack.provenance).
 """
@@ -29,8 +29,11 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
+from nano_scores import parse_models  # noqa: E402  (this folder: the same --model rules)
+
 from tdatrack.data.benchmarks import open_benchmark  # noqa: E402
 from tdatrack.errors import TdaError  # noqa: E402
+from tdatrack.mining.gapfill import find_nanotrack  # noqa: E402
 from tdatrack.provenance import write_result  # noqa: E402
 from tdatrack.tracking.factory import tracker_from_checkpoint  # noqa: E402
 from tdatrack.tracking.peers import OpenCVTracker  # noqa: E402
@@ -57,12 +60,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     shared = Path(os.environ.get("TDATRACK_SHARED", ROOT.parent / "shared"))
     try:
-        models = {}
-        for item in args.model:
-            name, sep, path = item.partition("=")
-            if not sep:
-                raise TdaError(f"--model {item!r}: expected NAME=CHECKPOINT")
-            models[name] = path
+        models = parse_models(args.model)
         bench, _, seq_name = args.clip.rpartition("/")
         seqs = {s.name: s for s in open_benchmark(shared / "data" / bench)}
         if seq_name not in seqs:
@@ -76,8 +74,7 @@ def main(argv=None) -> int:
     frames = [seq.load_frame(i) for i in range(min(args.frames, len(seq)))]
     box = tuple(float(v) for v in seq.gt[0])
     trackers = {name: tracker_from_checkpoint(path) for name, path in models.items()}
-    nano_dir = shared / "models" / "nanotrack-v2"
-    if (nano_dir / "nanotrack_backbone_sim.onnx").is_file():
+    if find_nanotrack(shared / "models") is not None:
         trackers["cv2.TrackerNano"] = OpenCVTracker("nanotrack", str(shared / "models"))
     times: dict[str, list[np.ndarray]] = {k: [] for k in trackers}
     for r in range(args.rounds):
@@ -86,10 +83,10 @@ def main(argv=None) -> int:
             if r:  # round 0 warms up
                 times[name].append(t)
     first = next(iter(models))
-    med = {k: float(np.median(np.concatenate(v))) for k, v in times.items()}
+    alls = {k: np.concatenate(v) for k, v in times.items()}
+    med = {k: float(np.median(v)) for k, v in alls.items()}
     rows = {}
-    for k, v in times.items():
-        allt = np.concatenate(v)
+    for k, allt in alls.items():
         rows[k] = {"median_ms": med[k] * 1e3, "p10_ms": float(np.percentile(allt, 10)) * 1e3,
                    "p90_ms": float(np.percentile(allt, 90)) * 1e3, "fps": 1.0 / med[k],
                    "relative_to_" + first: med[k] / med[first], "calls": int(allt.size)}

@@ -51,14 +51,8 @@ def _scores(doc) -> str:
     return "\n".join(out)
 
 
-@renderer("nano-scores-test", "nano_scores_test")
-def _test(doc):
-    return _scores(doc)
-
-
-@renderer("nano-scores-val", "nano_scores_val")
-def _val(doc):
-    return _scores(doc)
+renderer("nano-scores-test", "nano_scores_test")(_scores)
+renderer("nano-scores-val", "nano_scores_val")(_scores)
 
 
 @renderer("nano-speed", "nano_speed")

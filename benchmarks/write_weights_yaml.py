@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tdatrack.config import to_yaml
+from tdatrack.config import to_yaml, yaml_section
 from tdatrack.models.checkpoint import checkpoint_format, load_checkpoint
 from tdatrack.models.nanotrack import FORMAT as NANOTRACK_FORMAT
 from tdatrack.models.nanotrack import read_nanotrack
@@ -19,10 +19,6 @@ from tdatrack.models.tdanano import FORMAT as TDANANO_FORMAT
 from tdatrack.models.tdanano import TDANanoConfig, read_tdanano
 from tdatrack.models.zoo import shipped_models
 from tdatrack.tracking.nano_tracker import NanoTrackConfig
-
-
-def _indented(name: str, text: str) -> str:
-    return f"{name}:\n" + "".join(f"  {line}\n" for line in text.splitlines())
 
 
 def render(name: str) -> str:
@@ -33,12 +29,12 @@ def render(name: str) -> str:
     fmt = checkpoint_format(path)
     if fmt == NANOTRACK_FORMAT:  # NanoTrack v2: the tracker's settings only (its network is fixed)
         _, config, _ = read_nanotrack(path)
-        return head + _indented("track", to_yaml(NanoTrackConfig.from_dict(config, str(path))))
+        return head + yaml_section("track", to_yaml(NanoTrackConfig.from_dict(config, str(path))))
     if fmt == TDANANO_FORMAT:  # TDA-Nano: its temporal parts, then the tracker's settings
         _, info = read_tdanano(path)
         model = TDANanoConfig.from_dict(info.get("model", {}), str(path))
         track = NanoTrackConfig.from_dict(info.get("config", {}), str(path))
-        return head + _indented("model", to_yaml(model)) + _indented("track", to_yaml(track))
+        return head + yaml_section("model", to_yaml(model)) + yaml_section("track", to_yaml(track))
     _, config, _ = load_checkpoint(path)
     return head + to_yaml(config)
 

@@ -557,6 +557,11 @@ def to_yaml(obj: Any, comments: bool = True) -> str:
     return "\n".join(lines) + "\n"
 
 
+def yaml_section(name: str, text: str) -> str:
+    """``text`` (YAML lines, :func:`to_yaml`'s) as the section ``name:``."""
+    return f"{name}:\n" + "".join(f"  {line}\n" for line in text.splitlines())
+
+
 def read_yaml(path: str | Path) -> dict:
     path = Path(path)
     if not path.is_file():

@@ -99,15 +99,10 @@ def describe(target: str, comments: bool = True) -> str:
     return text
 
 
-def _indented(name: str, text: str) -> str:
-    """``text`` (YAML lines) as the section ``name:``."""
-    return f"{name}:\n" + "".join(f"  {line}\n" for line in text.splitlines())
-
-
 def _describe_nano(target: str, path: Path, shipped: bool, comments: bool) -> str:
     """`tdatrack info` of a NanoTrack or TDA-Nano checkpoint: what it is, its size and licence,
     then its model (TDA-Nano) and track settings and its metadata."""
-    from ..config import to_yaml
+    from ..config import to_yaml, yaml_section
     from ..models.checkpoint import checkpoint_header
     from ..models.nanotrack import FORMAT as NANOTRACK_FORMAT
     from ..models.nanotrack import load_nanotrack
@@ -141,8 +136,8 @@ def _describe_nano(target: str, path: Path, shipped: bool, comments: bool) -> st
                                        if meta.get("notice") else "")]
     text = "\n".join(head) + "\n"
     if fmt != NANOTRACK_FORMAT:
-        text += _indented("model", to_yaml(net.config, comments))
-    text += _indented("track", to_yaml(track, comments))
+        text += yaml_section("model", to_yaml(net.config, comments))
+    text += yaml_section("track", to_yaml(track, comments))
     if meta:
         text += _section("meta", meta, flow=False)  # block style: the notice reads as text
     return text

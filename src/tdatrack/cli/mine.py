@@ -117,8 +117,9 @@ def run(args) -> int:
         import os
         from pathlib import Path
 
-        found = Path(os.environ.get("TDATRACK_SHARED") or "/nonexistent") / "models" / "nanotrack-v2"
-        if not found.is_dir():
+        shared = os.environ.get("TDATRACK_SHARED")
+        found = Path(shared) / "models" / "nanotrack-v2" if shared else None
+        if found is None or not found.is_dir():
             raise TdaError(f"--gapfill {args.gapfill} needs --gapfill-model DIR (NanoTrack's ONNX files)")
         gapfill_model = str(found)
     shard = parse_shard(args.shard)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..data.benchmarks import read_box_files
 from ..data.sequence import Sequence
 from ..errors import TdaError
 from ..models.checkpoint import atomic_write
@@ -210,6 +211,6 @@ def run_trackers(specs: dict[str, TrackerSpec], sequences: list[Sequence], out: 
     for name, spec in specs.items():
         run_benchmark(spec, sequences, out, name, workers=workers, progress=False, log=lambda *_: None,
                       threads=threads)
-        boxes[name] = {s.name: np.loadtxt(result_path(Path(out) / name, s.name), delimiter=",").reshape(-1, 4)
-                       for s in sequences}
+        arrays = read_box_files([result_path(Path(out) / name, s.name) for s in sequences])
+        boxes[name] = {s.name: a for s, a in zip(sequences, arrays)}
     return boxes

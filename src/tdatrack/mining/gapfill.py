@@ -28,15 +28,16 @@ and they are let go, so memory holds at most ``max_gap + 2`` frames.
 from __future__ import annotations
 
 import time
-from contextlib import contextmanager
+from contextlib import nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
-import torch
 
+from ..boxes import iou_rows
 from ..errors import TdaError
+from ..threads import torch_threads
 from ..tracking.nano_tracker import NanoTracker
 from ..tracking.peers import OpenCVTracker
 from .offline import DETECTED, INTERPOLATED, TRACKED
@@ -142,21 +143,6 @@ def make_tracker(name: str = "ncc", model_dir: str | Path | None = None, device:
     return name, OpenCVTracker(name)
 
 
-@contextmanager
-def _one_torch_thread(active: bool):
-    """NanoTrack's tiny crops gain nothing from torch's threads, and on a busy 2-core machine
-    their spinning costs a hundredfold: one thread while gaps are filled."""
-    if not active:
-        yield
-        return
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(n)
-
-
 @dataclass
 class GapFillConfig:
     tracker: str = "ncc"
@@ -193,33 +179,20 @@ class GapFillStats:
                 "fps_per_object": round(self.fps, 1) if self.fps else None}
 
 
-def _iou(a, b) -> float:
-    x1, y1 = max(a[0], b[0]), max(a[1], b[1])
-    x2, y2 = min(a[0] + a[2], b[0] + b[2]), min(a[1] + a[3], b[1] + b[3])
-    inter = max(0.0, x2 - x1) * max(0.0, y2 - y1)
-    u = a[2] * a[3] + b[2] * b[3] - inter
-    return inter / u if u > 0 else 0.0
-
-
-def _state(b) -> np.ndarray:
-    b = np.asarray(b, np.float64)
-    return np.array([b[0] + b[2] / 2, b[1] + b[3] / 2, np.log(max(b[2], 1e-3)), np.log(max(b[3], 1e-3))])
-
-
-def _box(s) -> np.ndarray:
-    w, h = np.exp(s[2]), np.exp(s[3])
-    return np.array([s[0] - w / 2, s[1] - h / 2, w, h])
+def _states(boxes: np.ndarray) -> np.ndarray:
+    """(n, 4) x, y, w, h → (n, 4) center and log size (sizes floored at 1e-3)."""
+    return np.concatenate([boxes[:, :2] + boxes[:, 2:] / 2, np.log(np.maximum(boxes[:, 2:], 1e-3))], 1)
 
 
 def blend(fwd, bwd, a: int, b: int, agree_iou: float):
     """Per frame t = a+1 .. b-1 of a gap: the blended box (center and log size, the forward box
     weighted by (b - t) / (b - a)), and whether the two passes agree (IoU ≥ ``agree_iou``)."""
-    boxes, agree = [], []
-    for k, t in enumerate(range(a + 1, b)):
-        wb = (t - a) / (b - a)
-        boxes.append(_box((1 - wb) * _state(fwd[k]) + wb * _state(bwd[k])))
-        agree.append(_iou(fwd[k], bwd[k]) >= agree_iou)
-    return np.array(boxes).reshape(-1, 4), np.array(agree, bool)
+    fwd = np.asarray(fwd, np.float64).reshape(-1, 4)
+    bwd = np.asarray(bwd, np.float64).reshape(-1, 4)
+    wb = ((np.arange(a + 1, b) - a) / (b - a))[:, None]
+    s = (1 - wb) * _states(fwd) + wb * _states(bwd)
+    wh = np.exp(s[:, 2:])
+    return np.concatenate([s[:, :2] - wh / 2, wh], 1), iou_rows(fwd, bwd) >= agree_iou
 
 
 class GapFiller:
@@ -266,7 +239,9 @@ class GapFiller:
                 todo.append(g)
         if not todo:
             return stats
-        with _one_torch_thread(isinstance(self.tracker, NanoTracker)):
+        # NanoTrack's tiny crops gain nothing from torch's threads, and on a busy 2-core machine
+        # their spinning costs a hundredfold: one thread while gaps are filled
+        with torch_threads(1) if isinstance(self.tracker, NanoTracker) else nullcontext():
             self._fill_all(trajs, todo, frames, stats)
         return stats
 

@@ -68,7 +68,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d, median_filter
 from scipy.optimize import linear_sum_assignment
 
-from ..boxes import xyxy_to_xywh
+from ..boxes import iou_rows, iou_xywh, xyxy_to_xywh
 from ..errors import TdaError
 from .association import linear_assignment
 from .detections import Detections
@@ -79,6 +79,9 @@ SOURCES = ("detected", "tracked", "interpolated", "extrapolated")
 SOURCE_LETTERS = "dtie"  # the per-frame provenance strings of a mining part (parts/<video>.json)
 
 PATCH = 4  # side of the appearance grid (PATCH x PATCH cells of a box)
+# a track of n detections is that much evidence of an object: 1 - exp(-n / EVIDENCE_DETECTIONS),
+# in its confidence and (as its -log) in the links it makes
+EVIDENCE_DETECTIONS = 10.0
 _BIG = 1e6
 
 
@@ -121,7 +124,8 @@ class OfflineConfig:
     # center moved with the hidden part, not a smaller object); "end": the end sizes alone
     link_unit: str = "whole"
     # the end sizes a link compares (ratio and cost) and the unit starts from: the median of the
-    # last / first link_junction detections (0: of link_fit, as the motion lines)
+    # last / first link_junction detections (0: of link_fit, as the motion lines; 3 was tried on
+    # validation and not kept)
     link_junction: int = 0
     # evidence: each side pays link_evidence x -log(1 - exp(-n / 10)) for its n detections (the
     # detection term of :func:`confidence`): a few-detection tracklet, which may be clutter or a
@@ -599,17 +603,17 @@ def _line(f: np.ndarray, c: np.ndarray, at: float) -> tuple[np.ndarray, np.ndarr
 
 def _ends(tr: OfflineTrack, k: int, junction: int = 0):
     """(end center, end velocity, end size, end appearance), the same for the start, then the
-    whole tracklet's median size."""
+    whole tracklet's median size. The lines are fitted to ``k`` detections, the end sizes are
+    medians over ``junction`` of them (0: ``k``)."""
     k = min(len(tr), k)
+    j = min(len(tr), junction if junction > 0 else k)
     c = tr.boxes[:, :2] + tr.boxes[:, 2:] / 2
     s = np.sqrt(tr.boxes[:, 2] * tr.boxes[:, 3])
     f = tr.frames.astype(np.float64)
     e, ve = _line(f[-k:], c[-k:], f[-1])
     b, vb = _line(f[:k], c[:k], f[0])
-    j = min(len(tr), junction if junction > 0 else k)
-    return (e, ve, float(np.median(s[-k:])), _mean_descriptor(tr.desc[-min(k, 5):]),
-            b, vb, float(np.median(s[:k])), _mean_descriptor(tr.desc[:min(k, 5)]),
-            float(np.median(s)), float(np.median(s[-j:])), float(np.median(s[:j])))
+    return (e, ve, float(np.median(s[-j:])), _mean_descriptor(tr.desc[-min(k, 5):]),
+            b, vb, float(np.median(s[:j])), _mean_descriptor(tr.desc[:min(k, 5)]), float(np.median(s)))
 
 
 def link_costs(tracks: list[OfflineTrack], cfg: OfflineConfig) -> np.ndarray:
@@ -630,12 +634,8 @@ def link_costs(tracks: list[OfflineTrack], cfg: OfflineConfig) -> np.ndarray:
     ok = (gap >= 1 - cfg.link_overlap) & (gap <= cfg.link_gap) & (first[None, :] > first[:, None])
     ok &= last[None, :] > last[:, None]
     ok &= (lab[:, None] == lab[None, :]) | (lab[:, None] < 0) | (lab[None, :] < 0)
-    if cfg.link_unit == "whole":
-        # the sizes at the junction (link_junction: an end shrinking behind an occluder is
-        # compared where it meets the other side) and, as the unit, the larger of those and the
-        # whole tracklet's median
+    if cfg.link_unit == "whole":  # the unit: each side's larger of its end size and its median
         s_all = np.array([i[8] for i in info])
-        s_end, s_start = np.array([i[9] for i in info]), np.array([i[10] for i in info])
         size = 0.5 * (np.maximum(s_end, s_all)[:, None] + np.maximum(s_start, s_all)[None, :])
     else:
         size = 0.5 * (s_end[:, None] + s_start[None, :])
@@ -657,7 +657,7 @@ def link_costs(tracks: list[OfflineTrack], cfg: OfflineConfig) -> np.ndarray:
         + cfg.appearance_weight * app + cfg.size_weight * log_ratio
     if cfg.link_evidence > 0:
         n = np.array([len(t) for t in tracks], np.float64)
-        weak = -np.log1p(-np.exp(-n / 10))  # -log(1 - exp(-n / 10))
+        weak = -np.log1p(-np.exp(-n / EVIDENCE_DETECTIONS))  # -log of the confidence's detection term
         cost = cost + cfg.link_evidence * (weak[:, None] + weak[None, :])
     return np.where(ok, cost, np.inf)
 
@@ -680,14 +680,7 @@ def contacts(tracks: list[OfflineTrack], iou: float, after: int = -1) -> list[tu
     for a, b in zip([0, *cuts.tolist()], [*cuts.tolist(), len(fr)]):
         if b - a < 2:
             continue
-        B = bx[a:b]
-        x1 = np.maximum(B[:, None, 0], B[None, :, 0])
-        y1 = np.maximum(B[:, None, 1], B[None, :, 1])
-        x2 = np.minimum(B[:, None, 0] + B[:, None, 2], B[None, :, 0] + B[None, :, 2])
-        y2 = np.minimum(B[:, None, 1] + B[:, None, 3], B[None, :, 1] + B[None, :, 3])
-        inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
-        area = B[:, 2] * B[:, 3]
-        ov = inter / np.maximum(area[:, None] + area[None] - inter, 1e-9)
+        ov = iou_xywh(bx[a:b], bx[a:b])
         r, k = np.nonzero(np.triu(ov >= iou, 1))
         for u, v in zip(idx[a:b][r].tolist(), idx[a:b][k].tolist()):
             hits.setdefault((min(u, v), max(u, v)), []).append(int(fr[a]))
@@ -775,15 +768,6 @@ def link(tracks: list[OfflineTrack], cfg: OfflineConfig) -> list[OfflineTrack]:
     return tracks
 
 
-def _iou_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    x1, y1 = np.maximum(a[:, 0], b[:, 0]), np.maximum(a[:, 1], b[:, 1])
-    x2 = np.minimum(a[:, 0] + a[:, 2], b[:, 0] + b[:, 2])
-    y2 = np.minimum(a[:, 1] + a[:, 3], b[:, 1] + b[:, 3])
-    inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
-    union = a[:, 2] * a[:, 3] + b[:, 2] * b[:, 3] - inter
-    return np.where(union > 0, inter / np.maximum(union, 1e-9), 0.0)
-
-
 def drop_duplicates(tracks: list[OfflineTrack], iou: float, frac: float) -> list[OfflineTrack]:
     """``tracks`` (longest first) without those that double a longer one: detections on the same
     frames overlapping at IoU ≥ ``iou`` in at least ``frac`` of the track's detections."""
@@ -796,7 +780,7 @@ def drop_duplicates(tracks: list[OfflineTrack], iou: float, frac: float) -> list
             common, ia, ib = np.intersect1d(tr.frames, big.frames, assume_unique=True, return_indices=True)
             if len(common) < frac * len(tr):
                 continue
-            if (_iou_rows(tr.boxes[ia], big.boxes[ib]) >= iou).sum() >= frac * len(tr):
+            if (iou_rows(tr.boxes[ia], big.boxes[ib]) >= iou).sum() >= frac * len(tr):
                 dup = True
                 break
         if not dup:
@@ -831,7 +815,7 @@ def confidence(tr: OfflineTrack) -> tuple[float, dict]:
     else:
         consistency = 0.5  # unknown
     mean_score = float(tr.scores.mean())
-    conf = (1 - np.exp(-n / 10)) * np.sqrt(mean_score) * np.exp(-resid / 0.3) * (0.5 + 0.5 * consistency)
+    conf = (1 - np.exp(-n / EVIDENCE_DETECTIONS)) * np.sqrt(mean_score) * np.exp(-resid / 0.3) * (0.5 + 0.5 * consistency)
     return float(conf), {"detections": n, "mean_score": round(mean_score, 4), "motion_residual": round(resid, 4),
                          "appearance_consistency": round(consistency, 4), "pieces": tr.pieces}
 

@@ -14,8 +14,8 @@ from .detectors import PrecomputedDetector, build_detector, write_detection_file
 from .discovery import VideoFrames, VideoInput
 from .gapfill import GapFillConfig, GapFiller
 from .offline import OfflineAssociator, OfflineConfig, provenance_strings, source_counts
-from .outputs import (contact_sheet, crops_and_thumbnails, fresh_dir, place_crops, track_index, write_contact_sheet,
-                      write_json)
+from .outputs import (contact_sheet, crops_and_thumbnails, fresh_dir, place_crops, track_index, training_frames,
+                      write_contact_sheet, write_json)
 from .prompts import PRESET_PROMPT, parse_prompt
 from .trajectories import PostConfig, mot_lines, postprocess
 
@@ -116,12 +116,6 @@ def mine_video(video: VideoInput, opts: MineOptions, out: Path, detector=None, o
     associator = (OfflineAssociator(offline_config(opts)) if offline
                   else Associator(AssociationConfig.preset(opts.association)))
     filler = gap_filler_for(opts) if offline else None
-    official = opts.association == "official"
-    kept = dict(min_length=opts.min_length, max_gap=opts.max_gap, extrapolate=opts.extrapolate)
-    if official:
-        post = PostConfig.none()
-    else:
-        post = PostConfig.legacy(**kept) if opts.legacy_post else PostConfig(**kept)
     det_dir = fresh_dir(out / "detections" / f".{video.name}.partial") if opts.save_detections else None
     t_det = t_assoc = 0.0
     n_frames = n_dets = with_dets = 0
@@ -151,10 +145,15 @@ def mine_video(video: VideoInput, opts: MineOptions, out: Path, detector=None, o
         t_post = time.perf_counter() - t1
         if filler is not None:  # a second pass: the gaps tracked forwards and backwards
             gap_stats = filler.fill(trajs, VideoFrames(video))
+        t_gap = time.perf_counter() - t1 - t_post
     else:
+        kept = dict(min_length=opts.min_length, max_gap=opts.max_gap, extrapolate=opts.extrapolate)
+        if opts.association == "official":
+            post = PostConfig.none()
+        else:
+            post = PostConfig.legacy(**kept) if opts.legacy_post else PostConfig(**kept)
         trajs = postprocess(associator.finish(), size, post, associator.camera, associator.leftovers)
         t_post = time.perf_counter() - t1
-    t_gap = time.perf_counter() - t1 - t_post
 
     # second pass: crops and the contact sheet's thumbnails
     t2 = time.perf_counter()
@@ -175,11 +174,14 @@ def mine_video(video: VideoInput, opts: MineOptions, out: Path, detector=None, o
         name = phrases[t.label] if 0 <= t.label < len(phrases) else "unknown"
         classes[name] = classes.get(name, 0) + 1
     lengths = [len(t) for t in trajs]
+    # train.json and the crops hold the frames of the trust rule (outputs.training_frames: every
+    # frame of an online trajectory; of an offline one, the detected and the agreeing tracked)
+    n_train = sum(int(training_frames(t).sum()) for t in trajs)
     part = {
         "video": video.name, "source": str(video.path), "frames": n_frames, "size": list(size),
         "frames_with_detections": with_dets, "detections": n_dets, "trajectories": len(trajs),
         "lengths": lengths, "classes": classes, "empty": not trajs,
-        "crops": sum(lengths) if crop_tmp is not None else 0,
+        "crops": n_train if crop_tmp is not None else 0,
         "seconds": {"detect": round(t_det, 3), "associate": round(t_assoc, 3), "postprocess": round(t_post, 3),
                     "crops_and_sheet": round(t_crop, 3)},
         "detector_fps": round(n_frames / t_det, 2) if t_det > 0 else None,
@@ -189,16 +191,12 @@ def mine_video(video: VideoInput, opts: MineOptions, out: Path, detector=None, o
         "index": index,
     }
     if offline:
-        # each frame's provenance, the trust rule's count (train.json and the crops hold the
-        # trusted frames only: detected, or tracked with the forward and backward passes agreeing)
-        counts = source_counts(trajs)
-        part["frames_by_source"] = counts
-        part["trusted_frames"] = counts["detected"] + counts["tracked"]
+        part["frames_by_source"] = source_counts(trajs)  # each frame's provenance
+        part["trusted_frames"] = n_train
         part["provenance"] = provenance_strings(trajs)
         part["confidence"] = {f"{t.track_id:02d}": round(float(t.confidence), 4) for t in trajs}
         part["gapfill"] = gap_stats.as_dict() if gap_stats is not None else {"tracker": "none"}
         part["seconds"]["gapfill"] = round(t_gap, 3)
-        part["crops"] = part["trusted_frames"] if crop_tmp is not None else 0
     if isinstance(det, PrecomputedDetector):
         det.missing = 0
     write_json(out / "parts" / f"{video.name}.json", part)

@@ -7,10 +7,9 @@ and size jitter, scores spread low (~40 % under the 0.45 high threshold), small 
 missed more often and scored lower, partial boxes, shifted duplicates (NMS residue), clutter
 boxes (Poisson, mostly low-scored) and one persistent false positive (a lamp).
 
-A second, simpler model, :class:`NoiseModel` / :func:`simulate_noisy` (``SimulatedDetector(...,
-noise=NoiseModel(...))``), has one knob per failure and nothing else: independent misses,
-scores from a named distribution, box jitter as a fraction of the size, and uniformly placed
-false positives. The mining benchmark sweeps it (``benchmarks/mining.py --sweep``).
+A second, simpler model, :class:`NoiseModel` / :func:`simulate_noisy`, has one knob per failure
+and nothing else: independent misses, scores from a named distribution, box jitter as a
+fraction of the size, and uniformly placed false positives. The mining benchmark sweeps it (``benchmarks/mining.py --sweep``).
 """
 
 from __future__ import annotations
@@ -169,15 +168,13 @@ def simulate_noisy(gt: np.ndarray, size: tuple[int, int], rng: np.random.Generat
 class SimulatedDetector(Detector):
     """Detections simulated from a benchmark's ground truth (``--gt ROOT``): every frame of a
     video gets the failure model above, seeded by ``seed`` and the video's name, so the
-    output does not depend on the order, sharding or workers of a mining run. ``noise``: a
-    :class:`NoiseModel` instead of the night failure model."""
+    output does not depend on the order, sharding or workers of a mining run."""
 
     name = "simulated"
     needs_images = False
 
-    def __init__(self, phrases, gt=None, seed: int = 0, noise: NoiseModel | None = None, **_):
+    def __init__(self, phrases, gt=None, seed: int = 0, **_):
         super().__init__(phrases)
-        self.noise = noise
         if not gt:
             raise TdaError("--detector simulated needs --gt ROOT (a benchmark with ground truth)")
         self.root = Path(gt)
@@ -186,10 +183,7 @@ class SimulatedDetector(Detector):
         self._video, self._frames = None, {}
 
     def describe(self) -> dict:
-        d = {"detector": self.name, "gt": str(self.root), "seed": self.seed}
-        if self.noise is not None:
-            d["noise"] = self.noise.describe()
-        return d
+        return {"detector": self.name, "gt": str(self.root), "seed": self.seed}
 
     def check_video(self, video: str) -> None:
         if video not in self.sequences:
@@ -207,10 +201,7 @@ class SimulatedDetector(Detector):
                 raise TdaError(f"cannot read frame {seq.frames[0]}")
         h, w = image.shape[:2]
         rng = np.random.default_rng([self.seed, zlib.crc32(video.encode())])
-        if self.noise is None:
-            dets = simulate_detections(seq.gt, (w, h), rng)
-        else:
-            dets = simulate_noisy(seq.gt, (w, h), rng, self.noise)
+        dets = simulate_detections(seq.gt, (w, h), rng)
         self._video = video
         self._frames = {p.stem: d for p, d in zip(seq.frames, dets)}
 
