@@ -350,9 +350,10 @@ METHODS = [
      lambda: OfflineSpec(OfflineConfig(), images=False)),
     ("offline-gapfill", "offline association + gap filling (--association offline)",
      lambda: OfflineSpec(OfflineConfig(), gapfill=GAPFILL)),
-    # the defaults before the linking's unit and evidence terms (measured beside them)
-    ("offline-gapfill-before", "offline + gap filling, the former linking (link_unit='end', link_evidence=0)",
-     lambda: OfflineSpec(OfflineConfig(link_unit="end", link_evidence=0.0), gapfill=GAPFILL)),
+    # the defaults before the camera's weak-peak rule and the image-border rule (measured beside them)
+    ("offline-gapfill-before", "offline + gap filling, before the camera and border rules "
+     "(camera_rel_response=0, camera_hold=False, edge_px=-1)",
+     lambda: OfflineSpec(OfflineConfig(camera_rel_response=0.0, camera_hold=False, edge_px=-1.0), gapfill=GAPFILL)),
 ]
 
 

@@ -113,6 +113,66 @@ def test_link_cost_by_hand_with_the_junction_sizes_and_the_evidence():
         assert link_costs([A, B2], cfg)[0, 1] == pytest.approx(expect, rel=1e-9), unit
 
 
+def test_a_size_cut_off_by_the_image_border_is_not_compared():
+    # A: a 40 x 40 box moving +2 px/frame in x; its last 10 boxes are cut off by the bottom of
+    # the frame (10 x 40 slivers, sqrt area 20, their centers on the path). B continues it after 6
+    # frames at full size. The end sizes differ 2x (A's median over its last link_fit = 10 is
+    # the sliver's): with the border known, that is no size difference; without, it is one, and
+    # a ratio over link_size_ratio forbids the link.
+    fa, fb = range(20), range(25, 45)
+    boxes = [[2.0 * t + 15, 100, 10, 40] if t >= 10 else [2.0 * t, 100, 40, 40] for t in fa]
+    A = _track(fa, boxes)
+    B = _track(fb, [[2.0 * t, 100, 40, 40] for t in fb])
+    A_cut = OfflineTrack(A.frames, A.boxes, A.scores, A.labels, A.desc, edge=np.arange(20) >= 10)
+    cfg = OfflineConfig(link_unit="end", link_evidence=0.0)
+    g = cfg.link_distance + cfg.link_growth * 6
+    common = 2 * np.log(g / (cfg.link_distance + cfg.link_growth)) + cfg.appearance_weight * 0.5
+    # both lines are exact: no motion error; the unit, the mean end size, is 30 either way
+    assert link_costs([A, B], cfg)[0, 1] == pytest.approx(common + cfg.size_weight * np.log(2.0), rel=1e-9)
+    assert link_costs([A_cut, B], cfg)[0, 1] == pytest.approx(common, rel=1e-9)
+    strict = OfflineConfig(link_unit="end", link_evidence=0.0, link_size_ratio=1.5)
+    assert np.isinf(link_costs([A, B], strict)[0, 1]) and np.isfinite(link_costs([A_cut, B], strict)[0, 1])
+    # concat and _select carry the flags
+    assert list(A_cut.concat(B).edge) == [False] * 10 + [True] * 10 + [False] * 20
+
+
+def test_tracklets_follow_a_box_cut_off_by_the_border():
+    # an object at the bottom of the frame (a 6 px high sliver of it in view) widens from 12 to
+    # 42 px in one frame (it comes out from behind something): a sqrt-area ratio of 1.9, over
+    # max_size_ratio. The box touches the border, so its size is not the object's: one tracklet
+    # with edge_px on, two without; no image, no border (two).
+    W, H = SIZE
+    img = np.zeros((H, W, 3), np.uint8)
+    runs = {}
+    for name, edge_px, image in (("edge", 1.0, img), ("off", -1.0, img), ("no image", 1.0, None)):
+        a = OfflineAssociator(OfflineConfig(camera=False, edge_px=edge_px))
+        for k in range(20):
+            w = 12.0 if k < 10 else 42.0
+            x = 150 + k - w / 2
+            a.update(_dets([[x, H - 6.0, w, 6.0]], [0.6]), image)
+        runs[name] = [(int(t.frames[0]), int(t.frames[-1])) for t in a.tracklets()]
+    assert runs == {"edge": [(0, 19)], "off": [(0, 9), (10, 19)], "no image": [(0, 9), (10, 19)]}
+
+
+def test_camera_shift_holds_a_pan_through_a_frame_it_cannot_measure():
+    # the window pans 4 px a frame over a textured ground; frame 5 is another picture (a flash,
+    # a cut): the peaks into and out of it are weak. Held, the pan goes on through both; with
+    # hold off the two unmeasured steps are 0.
+    rng = np.random.default_rng(2)
+    ground = cv2.GaussianBlur(rng.integers(0, 255, (300, 500)).astype(np.uint8), (0, 0), 3)
+    other = cv2.GaussianBlur(rng.integers(0, 255, (240, 320)).astype(np.uint8), (0, 0), 3)
+    frames = [other if t == 5 else ground[30:270, 4 * t:4 * t + 320] for t in range(10)]
+    for hold in (True, False):
+        cam = CameraShift(rel_response=0.35, hold=hold)
+        for f in frames:
+            cam.update(f.copy())
+        steps = np.diff(np.asarray(cam.offsets), axis=0)
+        expect = [-4.0 if hold or t not in (4, 5) else 0.0 for t in range(9)]
+        # the peak is found at half scale (320 -> 160 px), to about 0.1 of its pixels
+        assert np.allclose(steps[:, 0], expect, atol=0.25), (hold, steps[:, 0])
+        assert np.allclose(steps[:, 1], 0, atol=0.25)
+
+
 def test_a_long_track_keeps_its_continuation_from_a_short_fragment():
     # A (40 detections) and a 4-detection fragment F beside its last 10 frames (more than
     # link_overlap: once F has taken C, A cannot follow) both end near where C starts, and F's line

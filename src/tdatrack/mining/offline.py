@@ -42,10 +42,17 @@ this one decides per *track*, once it has seen all of it:
    Gaussian-smoothed over time, back in image coordinates, clipped and filtered.
 
 The camera's translation comes from phase correlation of each frame with the previous one,
-shrunk to 160 px (:class:`CameraShift`); one integer-factor shrink of the frame to about 320 px
+shrunk to 160 px (:class:`CameraShift`); a weak peak (under ``camera_rel_response`` x the
+median of the last 30: the content changed, objects left, a light switched) is no measurement,
+and the camera goes on as it last moved (``camera_hold``) -- a false shift would move every
+prediction at once and swap neighbours. One integer-factor shrink of the frame to about 320 px
 serves it and the appearance (a summed-area table, :func:`integral`). No LK pass: with 20
-objects at 640x360 the association runs at 1,500 frames/s on 2 cores (the online default with
+objects at 640x360 the association runs at 1,400 frames/s on 2 cores (the online default with
 its LK cues: 600).
+
+A box within ``edge_px`` of the image border is cut off by it (an object entering or leaving):
+its size is not the object's, so neither the tracklets' size gate nor the links' size ratio
+compares it.
 
 Every frame of a trajectory has a provenance (:data:`SOURCES`): ``detected`` (a detection of
 the chain), ``interpolated`` (inside a gap), ``extrapolated`` (beyond its first or last
@@ -107,7 +114,12 @@ class OfflineConfig:
     # links and gaps live in camera-stabilised coordinates (a UAV's jerk moves the whole image)
     camera: bool = True
     camera_side: int = 160  # phase correlation runs at this longest side or under; the appearance at twice it
-    camera_min_response: float = 0.1  # weaker peaks: no camera motion that frame
+    camera_min_response: float = 0.1  # weaker peaks are no measurement ...
+    camera_rel_response: float = 0.35  # ... nor those under this x the median of the last 30
+    camera_hold: bool = True  # no measurement: the camera moves as it last did (False: it stands still)
+    # a box within edge_px of the image border is cut off by it: its size is not compared with
+    # its tracklet's (tracklets) or the other end's (links) (-1: off)
+    edge_px: float = 1.0
     # (2) global linking
     link_gap: int = 60  # max frames between linked tracklets
     link_overlap: int = 5  # frames a later tracklet may start before an earlier one ends (the shorter drops them)
@@ -257,13 +269,23 @@ def _mean_descriptor(d: np.ndarray) -> np.ndarray:
 class CameraShift:
     """The camera's translation from frame to frame: phase correlation (``cv2.phaseCorrelate``,
     a Hanning window) of gray frames downscaled to ``side`` pixels on their longest side. The
-    cumulative offset of frame t, ``offsets[t]``, is where frame 0's content has moved to."""
+    cumulative offset of frame t, ``offsets[t]``, is where frame 0's content has moved to.
 
-    def __init__(self, side: int = 160, min_response: float = 0.1):
-        self.side, self.min_response = side, min_response
+    A peak weaker than ``min_response``, or than ``rel_response`` x the median response of the
+    last ``history`` frames, is no measurement (a frame whose content changed -- objects leaving,
+    a light switching -- gives a weak peak somewhere else): the camera is taken to move as it did
+    at the last measured frame (a pan goes on; a still camera stays still)."""
+
+    def __init__(self, side: int = 160, min_response: float = 0.1, rel_response: float = 0.35,
+                 history: int = 30, hold: bool = True):
+        self.side, self.min_response, self.rel_response = side, min_response, rel_response
         self.prev = None
         self.offset = np.zeros(2)
         self.offsets: list[np.ndarray] = []
+        self.step = np.zeros(2)  # the last measured frame-to-frame shift
+        self.responses: list[float] = []  # the last ``history`` peaks' responses
+        self.history = history
+        self.hold = hold
 
     def update(self, image: np.ndarray | None, reduced: tuple[np.ndarray, int] | None = None) -> np.ndarray:
         """The cumulative offset of the next frame; ``reduced``: the frame already shrunk to at most
@@ -283,8 +305,13 @@ class CameraShift:
             size = (g.shape[1], g.shape[0])
             if self.prev is not None and self.prev.shape == g.shape:
                 (dx, dy), r = cv2.phaseCorrelate(self.prev, g, self._win)
-                if r >= self.min_response:
-                    d = np.array([dx, dy]) * f
+                typical = float(np.median(self.responses)) if self.responses else 0.0
+                self.responses = [*self.responses[1 - self.history:], float(r)]
+                if r >= max(self.min_response, self.rel_response * typical):
+                    self.step = np.array([dx, dy]) * f
+                elif not self.hold:
+                    self.step = np.zeros(2)
+                d = self.step
             else:
                 self._win = cv2.createHanningWindow(size, cv2.CV_32F)
             self.prev = g
@@ -319,6 +346,13 @@ class OfflineTrack:
     pieces: int = 1  # tracklets linked into it
     confidence: float = 0.0
     features: dict = field(default_factory=dict)
+    # (n,) bool: the box touches the image's border (the object is cut off there: its box is
+    # not its size); None: not known (no image)
+    edge: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.edge is None:
+            self.edge = np.zeros(len(self.frames), bool)
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -343,11 +377,12 @@ class OfflineTrack:
                 a = a._select(a.frames < b.frames[0])
         return OfflineTrack(np.concatenate([a.frames, b.frames]), np.concatenate([a.boxes, b.boxes]),
                             np.concatenate([a.scores, b.scores]), np.concatenate([a.labels, b.labels]),
-                            np.concatenate([a.desc, b.desc]), self.pieces + other.pieces)
+                            np.concatenate([a.desc, b.desc]), self.pieces + other.pieces,
+                            edge=np.concatenate([a.edge, b.edge]))
 
     def _select(self, keep) -> OfflineTrack:
         return OfflineTrack(self.frames[keep], self.boxes[keep], self.scores[keep], self.labels[keep],
-                            self.desc[keep], self.pieces)
+                            self.desc[keep], self.pieces, edge=self.edge[keep])
 
 
 @dataclass
@@ -413,6 +448,7 @@ class OfflineAssociator:
         self.lsize = np.zeros((0, 2))  # log w, log h
         self.last = np.zeros(0, np.int64)
         self.hits = np.zeros(0, np.int64)
+        self.edge_last = np.zeros(0, bool)  # the last detection touched the image border
         # every kept detection, a frame's batch at a time: (frame, tracklet ids, xywh in stabilised
         # coordinates, scores, labels, desc)
         self._log: list[tuple] = []
@@ -420,7 +456,9 @@ class OfflineAssociator:
         self._spread = np.zeros(512)  # the last matched offsets of grown tracklets (a ring)
         self._n_spread = 0
         self.gate_scale = 1.0  # the adapted gates over the configured ones
-        self.camera = CameraShift(self.cfg.camera_side, self.cfg.camera_min_response) if self.cfg.camera else None
+        self.camera = (CameraShift(self.cfg.camera_side, self.cfg.camera_min_response, self.cfg.camera_rel_response,
+                                   hold=self.cfg.camera_hold)
+                       if self.cfg.camera else None)
 
     def update(self, dets: Detections, image: np.ndarray | None = None) -> None:
         c = self.cfg
@@ -431,6 +469,11 @@ class OfflineAssociator:
         xywh = xyxy_to_xywh(dets.boxes[keep].astype(np.float64))
         ok = (xywh[:, 2] > 0) & (xywh[:, 3] > 0)
         xywh = xywh[ok]
+        edge = np.zeros(len(xywh), bool)
+        if image is not None and c.edge_px >= 0:  # cut off by the frame (in image coordinates)
+            H, W = image.shape[:2]
+            edge = ((xywh[:, 0] <= c.edge_px) | (xywh[:, 1] <= c.edge_px)
+                    | (xywh[:, 0] + xywh[:, 2] >= W - c.edge_px) | (xywh[:, 1] + xywh[:, 3] >= H - c.edge_px))
         if image is not None:  # the frame shrunk once (to about 320 px) serves the appearance and the camera
             reduced = reduce(image, 2 * c.camera_side)
             desc = describe_boxes(None, xywh, integral(reduced[0]), reduced[1])
@@ -458,7 +501,9 @@ class OfflineAssociator:
                 dist = np.linalg.norm((pred[:, None] - center[None]) / wh, axis=-1)
                 ratio = np.abs(self.lsize.mean(1)[:, None] - lsz.mean(1)[None])
                 gate = (np.where(self.hits > 1, c.gate, c.first_gate) + c.gate_growth * (dt - 1)) * self.gate_scale
-                valid = (dist <= gate[:, None]) & (ratio <= np.log(c.max_size_ratio))
+                # a box cut off by the frame is not the object's size: no size gate on it
+                cut = self.edge_last[:, None] | edge[None, :]
+                valid = (dist <= gate[:, None]) & ((ratio <= np.log(c.max_size_ratio)) | cut)
                 cost = np.where(valid, dist / gate[:, None] + 0.5 * ratio + c.score_weight * (1 - scores[None]), _BIG)
                 rows_all, dets_all = [], []
                 mature = self.hits >= c.min_hits
@@ -482,6 +527,7 @@ class OfflineAssociator:
                     grown = (self.hits[r] >= c.min_hits) & (dt[r] == 1)
                     self._note_spread(dist[r[grown], k[grown]])
                     self._correct(r, center[k], lsz[k], pred[r], dt[r], t)
+                    self.edge_last[r] = edge[k]
                     assigned[k] = self.ids[r]
             born = np.flatnonzero(assigned < 0)
             if len(born):
@@ -494,7 +540,8 @@ class OfflineAssociator:
                 self.lsize = np.concatenate([self.lsize, lsz[born]])
                 self.last = np.concatenate([self.last, np.full(len(born), t)])
                 self.hits = np.concatenate([self.hits, np.ones(len(born), np.int64)])
-            self._log.append((t, assigned, xywh, scores, labels, desc))
+                self.edge_last = np.concatenate([self.edge_last, edge[born]])
+            self._log.append((t, assigned, xywh, scores, labels, desc, edge))
 
     def _note_spread(self, d: np.ndarray) -> None:
         """Record matched offsets; from 30 of them on, the gates are scaled so that the
@@ -526,7 +573,7 @@ class OfflineAssociator:
         self.hits[r] += 1
 
     def _keep(self, keep: np.ndarray) -> None:
-        for name in ("ids", "pos", "vel", "lsize", "last", "hits"):
+        for name in ("ids", "pos", "vel", "lsize", "last", "hits", "edge_last"):
             setattr(self, name, getattr(self, name)[keep])
 
     # ---------------------------------------------------------------- whole video
@@ -541,13 +588,16 @@ class OfflineAssociator:
         scores = np.concatenate([e[3] for e in self._log])
         labels = np.concatenate([e[4] for e in self._log])
         desc = np.concatenate([e[5] for e in self._log])
+        edge = np.concatenate([e[6] for e in self._log])
         order = np.argsort(ids, kind="stable")  # the log is in frame order: stable keeps it per id
-        ids, frames, boxes, scores, labels, desc = (a[order] for a in (ids, frames, boxes, scores, labels, desc))
+        ids, frames, boxes, scores, labels, desc, edge = (a[order] for a in (ids, frames, boxes, scores, labels,
+                                                                              desc, edge))
         cuts = np.flatnonzero(np.diff(ids)) + 1
         out = []
         for a, b in zip([0, *cuts.tolist()], [*cuts.tolist(), len(ids)]):
             if b - a >= self.cfg.min_hits:
-                out.append(OfflineTrack(frames[a:b], boxes[a:b], scores[a:b], labels[a:b], desc[a:b]))
+                out.append(OfflineTrack(frames[a:b], boxes[a:b], scores[a:b], labels[a:b], desc[a:b],
+                                        edge=edge[a:b]))
         out.sort(key=lambda tr: int(tr.frames[0]))
         return out
 
@@ -603,8 +653,9 @@ def _line(f: np.ndarray, c: np.ndarray, at: float) -> tuple[np.ndarray, np.ndarr
 
 def _ends(tr: OfflineTrack, k: int, junction: int = 0):
     """(end center, end velocity, end size, end appearance), the same for the start, then the
-    whole tracklet's median size. The lines are fitted to ``k`` detections, the end sizes are
-    medians over ``junction`` of them (0: ``k``)."""
+    whole tracklet's median size, then whether a box of the end / the start touches the image
+    border. The lines are fitted to ``k`` detections, the end sizes are medians over
+    ``junction`` of them (0: ``k``)."""
     k = min(len(tr), k)
     j = min(len(tr), junction if junction > 0 else k)
     c = tr.boxes[:, :2] + tr.boxes[:, 2:] / 2
@@ -613,7 +664,8 @@ def _ends(tr: OfflineTrack, k: int, junction: int = 0):
     e, ve = _line(f[-k:], c[-k:], f[-1])
     b, vb = _line(f[:k], c[:k], f[0])
     return (e, ve, float(np.median(s[-j:])), _mean_descriptor(tr.desc[-min(k, 5):]),
-            b, vb, float(np.median(s[:j])), _mean_descriptor(tr.desc[:min(k, 5)]), float(np.median(s)))
+            b, vb, float(np.median(s[:j])), _mean_descriptor(tr.desc[:min(k, 5)]), float(np.median(s)),
+            bool(tr.edge[-j:].any()), bool(tr.edge[:j].any()))
 
 
 def link_costs(tracks: list[OfflineTrack], cfg: OfflineConfig) -> np.ndarray:
@@ -640,6 +692,9 @@ def link_costs(tracks: list[OfflineTrack], cfg: OfflineConfig) -> np.ndarray:
     else:
         size = 0.5 * (s_end[:, None] + s_start[None, :])
     log_ratio = np.abs(np.log(s_end[:, None] / s_start[None, :]))
+    # an end cut off by the image border has no size to compare
+    log_ratio = np.where(np.array([i[9] for i in info])[:, None] | np.array([i[10] for i in info])[None, :],
+                         0.0, log_ratio)
     ok &= log_ratio <= np.log(cfg.link_size_ratio)
     fwd = end[:, None] + vend[:, None] * gap[..., None]  # i's line carried to j's start
     bwd = start[None, :] - vstart[None, :] * gap[..., None]  # j's line carried back to i's end
