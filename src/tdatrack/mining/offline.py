@@ -46,9 +46,8 @@ shrunk to 160 px (:class:`CameraShift`); a weak peak (under ``camera_rel_respons
 median of the last 30: the content changed, objects left, a light switched) is no measurement,
 and the camera goes on as it last moved (``camera_hold``) -- a false shift would move every
 prediction at once and swap neighbours. One integer-factor shrink of the frame to about 320 px
-serves it and the appearance (a summed-area table, :func:`integral`). No LK pass: with 20
-objects at 640x360 the association runs at 1,400 frames/s on 2 cores (the online default with
-its LK cues: 600).
+serves it and the appearance (a summed-area table, :func:`integral`). No LK pass: it runs at
+over a thousand 640x360 frames a second with 20 objects on 2 cores (docs/mining.md, Speed).
 
 A box within ``edge_px`` of the image border is cut off by it (an object entering or leaving):
 its size is not the object's, so neither the tracklets' size gate nor the links' size ratio
@@ -450,7 +449,7 @@ class OfflineAssociator:
         self.hits = np.zeros(0, np.int64)
         self.edge_last = np.zeros(0, bool)  # the last detection touched the image border
         # every kept detection, a frame's batch at a time: (frame, tracklet ids, xywh in stabilised
-        # coordinates, scores, labels, desc)
+        # coordinates, scores, labels, desc, cut off by the image border)
         self._log: list[tuple] = []
         self.num_frames = 0
         self._spread = np.zeros(512)  # the last matched offsets of grown tracklets (a ring)
