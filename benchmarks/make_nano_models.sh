@@ -55,3 +55,8 @@ python "$HERE/nano_scores.py" --split test --work . --model nanotrack=runs/nanot
     --model tda-r2=runs/tda-r2/model.pt --model tda-tiny=tda-tiny --json nano_scores_test.json
 python "$HERE/nano_speed.py" --model nanotrack=runs/nanotrack.safetensors \
     --model tda-nano=runs/tda-nano.safetensors --json nano_speed.json
+# the seed-to-seed spread on validation: each recipe with several seeds (seed 123456: the runs
+# above, put in place; the adaptation at weight 0.1 trained here)
+mkdir -p runs/seeds/baseline-s123456 && cp runs/baseline-nano/model.pt runs/seeds/baseline-s123456/
+python "$HERE/nano_seeds.py" --work . --recipe baseline=baseline-nano \
+    --recipe tda01=tda-nano,da.adv_weight=0.1 --seeds 123456,1,2,3 --json nano_seeds.json

@@ -66,3 +66,22 @@ def _speed(doc):
                   rows)
             + f"\n\n{f['threads']} threads, {f['clip']} at {w}x{h}, {f['rounds']} interleaved rounds of "
               f"{f['frames'] - 1} frames.")
+
+
+@renderer("nano-seeds", "nano_seeds")
+def _seeds(doc):
+    f = doc["figures"]
+    sets = list(f["sets"])
+    head = ["run (recipe, seed)"] + [f"{SET_NAMES.get(k, k)} ({f['sets'][k]['sequences']})" for k in sets] + ["night mean"]
+    rows = [[k] + [f"{f['sets'][s]['success'][k]:.3f}" for s in sets] + [f"{r['night_mean']:.3f}"]
+            for k, r in f["runs"].items()]
+    out = [table(head, rows), ""]
+    for name, r in f["recipes"].items():
+        over = ", ".join(r["overrides"]) or "as it is"
+        out.append(f"* {name} (`{r['preset']}`, {over}): night mean {r['night_mean']:.3f} ± {r['night_std']:.3f} "
+                   f"(standard deviation over seeds {', '.join(map(str, r['seeds']))}; "
+                   f"{r['night_range'][0]:.3f}–{r['night_range'][1]:.3f}), by day {r['day_mean']:.3f}")
+    for key, p in f["pairs"].items():
+        ci = f", 95 % Welch interval {p['low']:+.3f} … {p['high']:+.3f}" if p["low"] is not None else ""
+        out.append(f"* {key}: {p['difference']:+.3f} at night ({100 * p['relative']:+.1f} %{ci})")
+    return "\n".join(out)
