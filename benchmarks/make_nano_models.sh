@@ -57,9 +57,8 @@ python "$HERE/nano_speed.py" --model nanotrack=runs/nanotrack.safetensors \
     --model tda-nano=runs/tda-nano.safetensors --json nano_speed.json
 # the seed-to-seed spread on validation: each recipe with several seeds (seed 123456 of the
 # shipped recipes: the runs above, put in place; the adaptation at weight 0.1 trained here)
-for m in baseline tda10; do
-  src=runs/$([ $m = baseline ] && echo baseline-nano || echo tda-nano)/model.pt
-  mkdir -p runs/seeds/$m-s123456 && cp "$src" runs/seeds/$m-s123456/
-done
+mkdir -p runs/seeds/baseline-s123456 runs/seeds/tda10-s123456
+cp runs/baseline-nano/model.pt runs/seeds/baseline-s123456/
+cp runs/tda-nano/model.pt runs/seeds/tda10-s123456/
 python "$HERE/nano_seeds.py" --work . --recipe baseline=baseline-nano \
     --recipe tda01=tda-nano,da.adv_weight=0.1 --recipe tda10=tda-nano --seeds 123456,1,2,3 --json nano_seeds.json

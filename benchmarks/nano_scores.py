@@ -121,6 +121,12 @@ def build_set(work: Path, shared: Path | None, split: str, name: str) -> list | 
     return seqs
 
 
+def shared_dir() -> Path | None:
+    """$TDATRACK_SHARED, else the shared folder beside the repository; None where neither is."""
+    shared = Path(os.environ["TDATRACK_SHARED"]) if os.environ.get("TDATRACK_SHARED") else ROOT.parent / "shared"
+    return shared if shared.is_dir() else None
+
+
 def parse_models(items: list[str]) -> dict[str, str]:
     out = {}
     for item in items:
@@ -162,8 +168,7 @@ def main(argv=None) -> int:
     except TdaError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    shared = Path(os.environ["TDATRACK_SHARED"]) if os.environ.get("TDATRACK_SHARED") else ROOT.parent / "shared"
-    shared = shared if shared.is_dir() else None
+    shared = shared_dir()
     specs = {name: TrackerSpec("checkpoint", path) for name, path in models.items()}
     for p in peers:
         spec = TrackerSpec("peer", p)

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import os
 import sys
 from pathlib import Path
 
@@ -32,7 +31,7 @@ from scipy import stats
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from nano_scores import SPLITS, build_set  # noqa: E402  (this folder: the same validation sets)
+from nano_scores import SPLITS, build_set, shared_dir  # noqa: E402  (this folder: the same validation sets)
 
 from tdatrack.errors import TdaError  # noqa: E402
 from tdatrack.evaluation.metrics import evaluate  # noqa: E402
@@ -75,13 +74,9 @@ def welch(a: list[float], b: list[float]) -> dict:
     a, b = np.asarray(a, float), np.asarray(b, float)
     diff = float(a.mean() - b.mean())
     out = {"difference": diff, "relative": diff / float(b.mean()), "low": None, "high": None}
-    if len(a) >= 2 and len(b) >= 2:
-        va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
-        se = float(np.sqrt(va + vb))
-        if se > 0:
-            df = (va + vb) ** 2 / (va ** 2 / (len(a) - 1) + vb ** 2 / (len(b) - 1))
-            h = float(stats.t.ppf(0.975, df)) * se
-            out.update(low=diff - h, high=diff + h)
+    if len(a) >= 2 and len(b) >= 2 and (a.var() + b.var()) > 0:
+        ci = stats.ttest_ind(a, b, equal_var=False).confidence_interval(0.95)
+        out.update(low=float(ci.low), high=float(ci.high))
     return out
 
 
@@ -113,11 +108,11 @@ def main(argv=None) -> int:
     for name, preset, overrides in recipes:
         for s in seeds:
             runs[f"{name}-s{s}"] = train_run(work, preset, overrides, s, work / "runs" / "seeds" / f"{name}-s{s}")
-    shared = Path(os.environ["TDATRACK_SHARED"]) if os.environ.get("TDATRACK_SHARED") else ROOT.parent / "shared"
+    shared = shared_dir()
     specs = {k: TrackerSpec("checkpoint", str(p)) for k, p in runs.items()}
     sets = {}
     for set_name, (_, _, _, domain) in SPLITS["val"].items():
-        seqs = build_set(work, shared if shared.is_dir() else None, "val", set_name)
+        seqs = build_set(work, shared, "val", set_name)
         boxes = run_trackers(specs, seqs, work / "results" / "val" / set_name, workers=args.workers)
         scores = evaluate({q.name: q.gt for q in seqs}, boxes, "tda")
         sets[set_name] = {"domain": domain, "sequences": len(seqs),

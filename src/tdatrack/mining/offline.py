@@ -67,7 +67,9 @@ also says where they fall short of the acceptance box).
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -282,8 +284,7 @@ class CameraShift:
         self.offset = np.zeros(2)
         self.offsets: list[np.ndarray] = []
         self.step = np.zeros(2)  # the last measured frame-to-frame shift
-        self.responses: list[float] = []  # the last ``history`` peaks' responses
-        self.history = history
+        self.responses: deque[float] = deque(maxlen=history)  # the last peaks' responses
         self.hold = hold
 
     def update(self, image: np.ndarray | None, reduced: tuple[np.ndarray, int] | None = None) -> np.ndarray:
@@ -305,7 +306,7 @@ class CameraShift:
             if self.prev is not None and self.prev.shape == g.shape:
                 (dx, dy), r = cv2.phaseCorrelate(self.prev, g, self._win)
                 typical = float(np.median(self.responses)) if self.responses else 0.0
-                self.responses = [*self.responses[1 - self.history:], float(r)]
+                self.responses.append(float(r))
                 if r >= max(self.min_response, self.rel_response * typical):
                     self.step = np.array([dx, dy]) * f
                 elif not self.hold:
@@ -650,11 +651,25 @@ def _line(f: np.ndarray, c: np.ndarray, at: float) -> tuple[np.ndarray, np.ndarr
     return coef[1], coef[0]
 
 
-def _ends(tr: OfflineTrack, k: int, junction: int = 0):
-    """(end center, end velocity, end size, end appearance), the same for the start, then the
-    whole tracklet's median size, then whether a box of the end / the start touches the image
-    border. The lines are fitted to ``k`` detections, the end sizes are medians over
-    ``junction`` of them (0: ``k``)."""
+class _Ends(NamedTuple):
+    """What a link sees of a tracklet's two ends."""
+
+    end: np.ndarray  # the end's center on its fitted line
+    v_end: np.ndarray  # and its velocity
+    s_end: float  # the end's size (sqrt area)
+    a_end: np.ndarray  # its appearance
+    start: np.ndarray  # the same at the start
+    v_start: np.ndarray
+    s_start: float
+    a_start: np.ndarray
+    s_all: float  # the whole tracklet's median size
+    cut_end: bool  # a box of the end touches the image border
+    cut_start: bool
+
+
+def _ends(tr: OfflineTrack, k: int, junction: int = 0) -> _Ends:
+    """The lines are fitted to ``k`` detections, the end sizes are medians over ``junction`` of
+    them (0: ``k``)."""
     k = min(len(tr), k)
     j = min(len(tr), junction if junction > 0 else k)
     c = tr.boxes[:, :2] + tr.boxes[:, 2:] / 2
@@ -662,38 +677,30 @@ def _ends(tr: OfflineTrack, k: int, junction: int = 0):
     f = tr.frames.astype(np.float64)
     e, ve = _line(f[-k:], c[-k:], f[-1])
     b, vb = _line(f[:k], c[:k], f[0])
-    return (e, ve, float(np.median(s[-j:])), _mean_descriptor(tr.desc[-min(k, 5):]),
-            b, vb, float(np.median(s[:j])), _mean_descriptor(tr.desc[:min(k, 5)]), float(np.median(s)),
-            bool(tr.edge[-j:].any()), bool(tr.edge[:j].any()))
+    return _Ends(e, ve, float(np.median(s[-j:])), _mean_descriptor(tr.desc[-min(k, 5):]),
+                 b, vb, float(np.median(s[:j])), _mean_descriptor(tr.desc[:min(k, 5)]), float(np.median(s)),
+                 bool(tr.edge[-j:].any()), bool(tr.edge[:j].any()))
 
 
 def link_costs(tracks: list[OfflineTrack], cfg: OfflineConfig) -> np.ndarray:
     """(n, n) cost of continuing track i with track j (inf: not allowed)."""
-    info = [_ends(t, cfg.link_fit, cfg.link_junction) for t in tracks]
+    # each field of _Ends over the tracks: (n, ...) arrays
+    end, vend, s_end, a_end, start, vstart, s_start, a_start, s_all, cut_end, cut_start = (
+        np.asarray(v) for v in zip(*(_ends(t, cfg.link_fit, cfg.link_junction) for t in tracks)))
     first = np.array([t.frames[0] for t in tracks], np.float64)
     last = np.array([t.frames[-1] for t in tracks], np.float64)
     lab = np.array([t.label for t in tracks])
-    end = np.stack([i[0] for i in info])
-    vend = np.stack([i[1] for i in info])
-    s_end = np.array([i[2] for i in info])
-    a_end = np.stack([i[3] for i in info])
-    start = np.stack([i[4] for i in info])
-    vstart = np.stack([i[5] for i in info])
-    s_start = np.array([i[6] for i in info])
-    a_start = np.stack([i[7] for i in info])
     gap = first[None, :] - last[:, None]  # (i, j)
     ok = (gap >= 1 - cfg.link_overlap) & (gap <= cfg.link_gap) & (first[None, :] > first[:, None])
     ok &= last[None, :] > last[:, None]
     ok &= (lab[:, None] == lab[None, :]) | (lab[:, None] < 0) | (lab[None, :] < 0)
     if cfg.link_unit == "whole":  # the unit: each side's larger of its end size and its median
-        s_all = np.array([i[8] for i in info])
         size = 0.5 * (np.maximum(s_end, s_all)[:, None] + np.maximum(s_start, s_all)[None, :])
     else:
         size = 0.5 * (s_end[:, None] + s_start[None, :])
     log_ratio = np.abs(np.log(s_end[:, None] / s_start[None, :]))
     # an end cut off by the image border has no size to compare
-    log_ratio = np.where(np.array([i[9] for i in info])[:, None] | np.array([i[10] for i in info])[None, :],
-                         0.0, log_ratio)
+    log_ratio = np.where(cut_end[:, None] | cut_start[None, :], 0.0, log_ratio)
     ok &= log_ratio <= np.log(cfg.link_size_ratio)
     fwd = end[:, None] + vend[:, None] * gap[..., None]  # i's line carried to j's start
     bwd = start[None, :] - vstart[None, :] * gap[..., None]  # j's line carried back to i's end
