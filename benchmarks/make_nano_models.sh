@@ -34,12 +34,14 @@ tdatrack mine --videos data/dark-train/data_seq --prompt object --detector simul
 # parts), day data, budget and seed; only the adaptation differs
 tdatrack train --config tda-nano out=runs/tda-nano
 tdatrack train --config baseline-nano out=runs/baseline-nano
-# the candidates validation turned down (weights/README.md): r1, the base frozen, only the
-# temporal parts trained; r2, the night renderings alone as the target
-for m in tda baseline; do
-  tdatrack train --config $m-nano out=runs/$m-r1 nano.train_base=false 'optim.train_only=[]'
-done
-tdatrack train --config tda-nano out=runs/tda-r2 'data.target=[{kind: crop_cache, root: data/mined/crop511}]'
+# the candidates validation turned down (weights/README.md), all at the adversarial weight 1.0
+# of their time: adv1, the recipe shipped before (the target and the parts of tda-nano); r1,
+# the base frozen, only the temporal parts trained; r2, the night renderings alone as the target
+tdatrack train --config tda-nano out=runs/tda-adv1 da.adv_weight=1.0
+tdatrack train --config tda-nano out=runs/tda-r1 nano.train_base=false 'optim.train_only=[]' da.adv_weight=1.0
+tdatrack train --config baseline-nano out=runs/baseline-r1 nano.train_base=false 'optim.train_only=[]'
+tdatrack train --config tda-nano out=runs/tda-r2 'data.target=[{kind: crop_cache, root: data/mined/crop511}]' \
+    da.adv_weight=1.0
 # the shipped files: safetensors, the training run and NanoTrack's licence and notice inside
 for m in tda-nano baseline-nano; do
   python -c "import sys; from tdatrack.models.tdanano import load_tdanano, save_tdanano; \
@@ -48,17 +50,19 @@ net, cfg, meta = load_tdanano(sys.argv[1]); save_tdanano(sys.argv[2], net, cfg, 
 done
 python "$HERE/nano_scores.py" --split val --work . --model nanotrack=runs/nanotrack.safetensors \
     --model baseline-nano=runs/baseline-nano.safetensors --model tda-nano=runs/tda-nano.safetensors \
-    --model base-r1=runs/baseline-r1/model.pt --model tda-r1=runs/tda-r1/model.pt \
+    --model tda-adv1=runs/tda-adv1/model.pt --model base-r1=runs/baseline-r1/model.pt --model tda-r1=runs/tda-r1/model.pt \
     --model tda-r2=runs/tda-r2/model.pt --json nano_scores_val.json
 python "$HERE/nano_scores.py" --split test --work . --model nanotrack=runs/nanotrack.safetensors \
     --model baseline-nano=runs/baseline-nano.safetensors --model tda-nano=runs/tda-nano.safetensors \
-    --model tda-r2=runs/tda-r2/model.pt --model tda-tiny=tda-tiny --json nano_scores_test.json
+    --model tda-adv1=runs/tda-adv1/model.pt --model tda-r2=runs/tda-r2/model.pt --model tda-tiny=tda-tiny \
+    --json nano_scores_test.json
 python "$HERE/nano_speed.py" --model nanotrack=runs/nanotrack.safetensors \
     --model tda-nano=runs/tda-nano.safetensors --json nano_speed.json
 # the seed-to-seed spread on validation: each recipe with several seeds (seed 123456 of the
-# shipped recipes: the runs above, put in place; the adaptation at weight 0.1 trained here)
-mkdir -p runs/seeds/baseline-s123456 runs/seeds/tda10-s123456
+# recipes: the runs above, put in place; the other seeds trained there)
+mkdir -p runs/seeds/baseline-s123456 runs/seeds/tda01-s123456 runs/seeds/tda10-s123456
 cp runs/baseline-nano/model.pt runs/seeds/baseline-s123456/
-cp runs/tda-nano/model.pt runs/seeds/tda10-s123456/
+cp runs/tda-nano/model.pt runs/seeds/tda01-s123456/
+cp runs/tda-adv1/model.pt runs/seeds/tda10-s123456/
 python "$HERE/nano_seeds.py" --work . --recipe baseline=baseline-nano \
-    --recipe tda01=tda-nano,da.adv_weight=0.1 --recipe tda10=tda-nano --seeds 123456,1,2,3 --json nano_seeds.json
+    --recipe tda01=tda-nano --recipe tda10=tda-nano,da.adv_weight=1.0 --seeds 123456,1,2,3 --json nano_seeds.json

@@ -43,7 +43,7 @@ da:
   enabled: true
   align: both
   discriminator: {kind: tc, dim: 64, depth: 2, heads: 4, upsample: 32, patch: 4}
-  adv_weight: 1.0
+  adv_weight: 0.1  # the paper's weight; chosen on validation over 1.0 across four seeds (weights/README.md)
   d_lr: 0.001
 seed: 123456
 out: runs/tda-nano
