@@ -350,10 +350,9 @@ METHODS = [
      lambda: OfflineSpec(OfflineConfig(), images=False)),
     ("offline-gapfill", "offline association + gap filling (--association offline)",
      lambda: OfflineSpec(OfflineConfig(), gapfill=GAPFILL)),
-    # the defaults before the camera's weak-peak rule and the image-border rule (measured beside them)
-    ("offline-gapfill-before", "offline + gap filling, before the camera and border rules "
-     "(camera_rel_response=0, camera_hold=False, edge_px=-1)",
-     lambda: OfflineSpec(OfflineConfig(camera_rel_response=0.0, camera_hold=False, edge_px=-1.0), gapfill=GAPFILL)),
+    # the defaults before the last change, the longer link gap (measured beside them)
+    ("offline-gapfill-before", "offline + gap filling, before the longer link gap (link_gap=60)",
+     lambda: OfflineSpec(OfflineConfig(link_gap=60), gapfill=GAPFILL)),
 ]
 
 

@@ -72,6 +72,31 @@ def test_tracklets_linked_across_a_gap():
     assert ta.track_id in (1, 2) and {t.track_id for t in trajs} == {1, 2}
 
 
+
+def test_a_hidden_object_is_linked_across_its_hide_and_the_hide_stays_a_hole():
+    # an object hidden for 75 frames (behind an occluder: no detection) comes back on its line;
+    # the default link gap (90) bridges it, as one trajectory with a hole where it was hidden
+    # (over max_gap: nothing is made up); at the former 60 frames it is two trajectories
+    T, hide = 130, range(20, 95)
+
+    def a(t):
+        return [20 + 1.0 * t, 60, 24, 20]
+
+    frames = [[] if t in hide else [(np.array([a(t)]), np.array([0.8]))] for t in range(T)]
+    runs = {}
+    for gap in (None, 60):
+        cfg = OfflineConfig(camera=False) if gap is None else OfflineConfig(camera=False, link_gap=gap)
+        assoc = OfflineAssociator(cfg)
+        for d in _frames(frames):
+            assoc.update(d)
+        runs[gap] = assoc.trajectories(SIZE, T)
+    assert OfflineConfig().link_gap == 90 and OfflineConfig().max_gap < len(hide) <= OfflineConfig().link_gap
+    (one,) = runs[None]
+    seen = [t for t in range(T) if t not in hide]
+    assert list(one.frames) == seen and (one.source == DETECTED).all()
+    assert np.abs(one.boxes - np.array([a(t) for t in seen])).max() < 1e-3
+    assert sorted((int(tr.frames[0]), int(tr.frames[-1])) for tr in runs[60]) == [(0, 19 + 10), (95 - 10, T - 1)]
+
 def _track(frames, boxes):
     f = np.asarray(frames, np.int64)
     n = len(f)
@@ -380,8 +405,18 @@ def test_trust_rule_in_the_index_crops_and_report(tiny):
 
 def test_other_associations_keep_their_fingerprint():
     fp = MineOptions(association="tdatrack").fingerprint()
-    assert "gapfill" not in fp and "gapfill_model" not in fp
+    assert "gapfill" not in fp and "gapfill_model" not in fp and "link_gap" not in fp
     assert MineOptions().fingerprint()["gapfill"] == "ncc"  # offline, the default
+    assert MineOptions().fingerprint()["link_gap"] == OfflineConfig().link_gap
+
+
+def test_the_link_gap_is_an_option_of_the_offline_miner(tiny, capsys):
+    root, _ = tiny
+    assert _run(root, root / "out", "--link-gap", "-1") == 2
+    assert capsys.readouterr().err.strip() == "error: --link-gap must be 0 or more, got -1"
+    assert _run(root, root / "out", "--link-gap", "0") == 0  # no linking: the tracklets as they are
+    options = json.loads((root / "out" / "mine.json").read_text())["options"]
+    assert options["link_gap"] == 0 and options["max_gap"] == 60
 
 
 def test_offline_resumes_and_failures_do_not_lose_finished_videos(tiny, capsys):

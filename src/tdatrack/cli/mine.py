@@ -61,6 +61,9 @@ def register(sub) -> None:
     p.add_argument("--min-length", type=int, default=10, help="shortest trajectory kept, in frames (default 10)")
     p.add_argument("--max-gap", type=int, default=60,
                    help="longest gap inside a trajectory that is interpolated, in frames (default 60)")
+    p.add_argument("--link-gap", type=int, default=90,
+                   help="--association offline: longest gap between two tracklets linked into one trajectory, "
+                        "in frames (default 90; gaps over --max-gap stay holes)")
     p.add_argument("--extrapolate", type=int, default=10,
                    help="frames each trajectory end may grow by at constant velocity where the detector "
                         "missed them (default 10; 0: off)")
@@ -97,7 +100,7 @@ def run(args) -> int:
         raise TdaError(f"--workers must be at least 1, got {args.workers}")
     if args.min_length < 1:
         raise TdaError(f"--min-length must be at least 1, got {args.min_length}")
-    for name in ("max_gap", "extrapolate"):
+    for name in ("max_gap", "link_gap", "extrapolate"):
         if getattr(args, name) < 0:
             raise TdaError(f"--{name.replace('_', '-')} must be 0 or more, got {getattr(args, name)}")
     for name in ("box_threshold", "text_threshold", "nms_iou"):
@@ -128,7 +131,8 @@ def run(args) -> int:
                        class_names=args.class_names, device=args.device, box_threshold=args.box_threshold,
                        text_threshold=args.text_threshold, nms_iou=args.nms_iou, tiles=args.tiles,
                        association=args.association,
-                       min_length=args.min_length, max_gap=args.max_gap, extrapolate=args.extrapolate,
+                       min_length=args.min_length, max_gap=args.max_gap, link_gap=args.link_gap,
+                       extrapolate=args.extrapolate,
                        legacy_post=args.legacy_post, crops=not args.no_crops, save_detections=args.save_detections,
                        gt=args.gt, sim_seed=args.sim_seed, gapfill=args.gapfill, gapfill_model=gapfill_model)
     res = mine(videos, args.out, opts, shard=shard, workers=args.workers, overwrite=args.overwrite,

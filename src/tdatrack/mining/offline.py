@@ -122,7 +122,7 @@ class OfflineConfig:
     # its tracklet's (tracklets) or the other end's (links) (-1: off)
     edge_px: float = 1.0
     # (2) global linking
-    link_gap: int = 60  # max frames between linked tracklets
+    link_gap: int = 90  # max frames between linked tracklets (a hidden object comes back)
     link_overlap: int = 5  # frames a later tracklet may start before an earlier one ends (the shorter drops them)
     link_distance: float = 2.0  # motion gate (3 spreads), object sizes, at a 1-frame gap ...
     link_growth: float = 0.1  # ... growing by this per frame of gap
@@ -162,7 +162,7 @@ class OfflineConfig:
     duplicate_iou: float = 0.5
     duplicate_frac: float = 0.5
     # (4) trajectories
-    max_gap: int = 60  # longer gaps inside a chain are holes (link_gap never makes them)
+    max_gap: int = 60  # longer gaps inside a chain (links up to link_gap) are holes: not interpolated
     extrapolate: int = 10
     smooth_sigma: float = 1.5
     median: int = 3  # running median over the detections' states (1: off)

@@ -35,6 +35,7 @@ class MineOptions:
     association: str = "offline"  # as `tdatrack mine`; or an online preset (AssociationConfig.preset)
     min_length: int = 10
     max_gap: int = 60  # post-processing: longest gap interpolated
+    link_gap: int = 90  # --association offline: longest gap between tracklets linked into one trajectory
     extrapolate: int = 10  # post-processing: frames each trajectory end may grow by
     # post-processing as the shipped models were mined: gaps filled in image coordinates
     legacy_post: bool = False
@@ -62,13 +63,14 @@ class MineOptions:
         return d
 
 
-OFFLINE_OPTIONS = ("gapfill", "gapfill_model")
+OFFLINE_OPTIONS = ("gapfill", "gapfill_model", "link_gap")
 
 
 def offline_config(opts: MineOptions) -> OfflineConfig:
     """The offline association of ``--association offline``: tracklets linked across gaps of up to
-    ``--max-gap`` frames, trajectories of at least ``--min-length``, ends grown by ``--extrapolate``."""
-    return OfflineConfig(min_length=opts.min_length, max_gap=opts.max_gap, link_gap=opts.max_gap,
+    ``--link-gap`` frames, gaps of up to ``--max-gap`` inside a trajectory interpolated (longer
+    ones stay holes), trajectories of at least ``--min-length``, ends grown by ``--extrapolate``."""
+    return OfflineConfig(min_length=opts.min_length, max_gap=opts.max_gap, link_gap=opts.link_gap,
                          extrapolate=opts.extrapolate)
 
 
