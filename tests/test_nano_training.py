@@ -353,6 +353,8 @@ def test_phases_checkpoints_and_exact_resume(tmp_path):
     # model.pt: a TDA-Nano checkpoint of the trained network that records its training
     net, _, meta = load_tdanano(tmp_path / "full" / "model.pt")
     assert net.config == TDANanoConfig(frames=2) and meta["training"]["epoch"] == 3 and meta["training"]["da"]
+    c = cfg_for(tmp_path / "full")
+    assert meta["training"]["adv_weight"] == c.da.adv_weight and meta["training"]["seed"] == c.seed
     assert all(torch.equal(v, a["model"][k]) for k, v in net.state_dict().items())
 
 

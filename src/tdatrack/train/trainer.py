@@ -384,6 +384,8 @@ class Trainer:
                                  "training": {"epoch": epoch, "da": self.da,
                                               "align": self.cfg.da.align if self.da else None,
                                               "discriminator": self.cfg.da.discriminator.kind if self.da else None,
+                                              "adv_weight": self.cfg.da.adv_weight if self.da else None,
+                                              "seed": self.cfg.seed,
                                               "train_base": self.cfg.nano.train_base,
                                               "train_only": list(self.cfg.optim.train_only),
                                               "pretrained": self.cfg.pretrained}})
