@@ -65,4 +65,4 @@ cp runs/baseline-nano/model.pt runs/seeds/baseline-s123456/
 cp runs/tda-nano/model.pt runs/seeds/tda01-s123456/
 cp runs/tda-adv1/model.pt runs/seeds/tda10-s123456/
 python "$HERE/nano_seeds.py" --work . --recipe baseline=baseline-nano \
-    --recipe tda01=tda-nano --recipe tda10=tda-nano,da.adv_weight=1.0 --seeds 123456,1,2,3 --json nano_seeds.json
+    --recipe tda01=tda-nano --recipe tda10=tda-nano,da.adv_weight=1.0 --seeds 123456,1,2,3,4,5 --json nano_seeds.json
