@@ -121,6 +121,17 @@ def build_set(work: Path, shared: Path | None, split: str, name: str) -> list | 
     return seqs
 
 
+def score_set(work: Path, shared: Path | None, split: str, name: str, specs: dict[str, TrackerSpec],
+              workers: int) -> tuple[list, dict] | None:
+    """One set's sequences and each tracker's scores on them (the tda protocol; boxes cached
+    under ``work/results/SPLIT/NAME``), None when its material is not there."""
+    seqs = build_set(work, shared, split, name)
+    if seqs is None:
+        return None
+    boxes = run_trackers(specs, seqs, work / "results" / split / name, workers=workers)
+    return seqs, evaluate({s.name: s.gt for s in seqs}, boxes, "tda")
+
+
 def shared_dir() -> Path | None:
     """$TDATRACK_SHARED, else the shared folder beside the repository; None where neither is."""
     shared = Path(os.environ["TDATRACK_SHARED"]) if os.environ.get("TDATRACK_SHARED") else ROOT.parent / "shared"
@@ -176,14 +187,11 @@ def main(argv=None) -> int:
     json_path = args.json or ROOT / "benchmarks" / "results" / f"nano_scores_{args.split}.json"
     figures = {"split": args.split, "models": models, "trackers": list(specs), "sets": {}}
     for set_name in chosen:
-        seqs = build_set(args.work, shared, args.split, set_name)
-        if seqs is None:
+        scored = score_set(args.work, shared, args.split, set_name, specs, args.workers)
+        if scored is None:
             print(f"{set_name}: skipped (no shared data)", flush=True)
             continue
-        results = args.work / "results" / args.split / set_name
-        boxes = run_trackers(specs, seqs, results, workers=args.workers)
-        gts = {s.name: s.gt for s in seqs}
-        scores = evaluate(gts, boxes, "tda")
+        seqs, scores = scored
         per = {t: {s: v["success"] for s, v in r.per_sequence().items()} for t, r in scores.items()}
         kind, n, seed, domain = SPLITS[args.split][set_name]
         entry = {"sequences": len(seqs), "domain": domain, "kind": kind, "seed": seed, "trackers": {}}

@@ -31,11 +31,10 @@ from scipy import stats
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from nano_scores import SPLITS, build_set, shared_dir  # noqa: E402  (this folder: the same validation sets)
+from nano_scores import SPLITS, score_set, shared_dir  # noqa: E402  (this folder: the same validation sets)
 
 from tdatrack.errors import TdaError  # noqa: E402
-from tdatrack.evaluation.metrics import evaluate  # noqa: E402
-from tdatrack.evaluation.runner import TrackerSpec, run_trackers  # noqa: E402
+from tdatrack.evaluation.runner import TrackerSpec  # noqa: E402
 from tdatrack.provenance import write_result  # noqa: E402
 from tdatrack.train.config import load_train_config  # noqa: E402
 from tdatrack.train.trainer import Trainer  # noqa: E402
@@ -104,22 +103,21 @@ def main(argv=None) -> int:
     except TdaError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    runs = {}
+    runs, origin = {}, {}  # run name -> model.pt, (recipe, seed)
     for name, preset, overrides in recipes:
         for s in seeds:
             runs[f"{name}-s{s}"] = train_run(work, preset, overrides, s, work / "runs" / "seeds" / f"{name}-s{s}")
+            origin[f"{name}-s{s}"] = (name, s)
     shared = shared_dir()
     specs = {k: TrackerSpec("checkpoint", str(p)) for k, p in runs.items()}
     sets = {}
     for set_name, (_, _, _, domain) in SPLITS["val"].items():
-        seqs = build_set(work, shared, "val", set_name)
-        boxes = run_trackers(specs, seqs, work / "results" / "val" / set_name, workers=args.workers)
-        scores = evaluate({q.name: q.gt for q in seqs}, boxes, "tda")
+        seqs, scores = score_set(work, shared, "val", set_name, specs, args.workers)  # val needs no shared data
         sets[set_name] = {"domain": domain, "sequences": len(seqs),
                           "success": {k: float(r.success()) for k, r in scores.items()}}
         print(f"{set_name}: " + ", ".join(f"{k} {v:.3f}" for k, v in sets[set_name]["success"].items()), flush=True)
     night = [k for k, v in sets.items() if v["domain"] == "night"]
-    per_run = {k: {"recipe": k.rsplit("-s", 1)[0], "seed": int(k.rsplit("-s", 1)[1]),
+    per_run = {k: {"recipe": origin[k][0], "seed": origin[k][1],
                    "night_mean": float(np.mean([sets[n]["success"][k] for n in night])),
                    "day_mean": float(np.mean([v["success"][k] for v in sets.values() if v["domain"] == "day"]))}
                for k in runs}

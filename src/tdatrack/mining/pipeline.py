@@ -35,7 +35,7 @@ class MineOptions:
     association: str = "offline"  # as `tdatrack mine`; or an online preset (AssociationConfig.preset)
     min_length: int = 10
     max_gap: int = 60  # post-processing: longest gap interpolated
-    link_gap: int = 90  # --association offline: longest gap between tracklets linked into one trajectory
+    link_gap: int = OfflineConfig.link_gap  # --association offline: longest gap linked into one trajectory
     extrapolate: int = 10  # post-processing: frames each trajectory end may grow by
     # post-processing as the shipped models were mined: gaps filled in image coordinates
     legacy_post: bool = False
